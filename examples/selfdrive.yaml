@@ -1,0 +1,80 @@
+# selfdrive configuration: every key is optional; the values below are the defaults.
+# Pixel thresholds are fractions of the frame (width for x, height for y, area for areas),
+# so the same file works for a 320x240, 640x480 or 1280x720 camera. The comments give the
+# original JetAuto program's pixel numbers at 640x480.
+
+lane:
+  color: yellow                 # the line on the robot's left
+  lab_min: [135, 129, 132]      # OpenCV 8-bit L, a, b lower limits
+  lab_max: [255, 255, 255]
+  # lab_config: lab_config.yaml # a Hiwonder file: its entry for `color` replaces lab_min/lab_max
+  lab_section: Stereo           # Stereo = depth camera, Mono = USB camera
+  blur_sigma: 3.0
+  strips:                       # [y0, y1, x0, x1, weight] as fractions of the frame
+    - [0.9375, 1.0, 0.0, 0.5, 0.7]      # rows 450..480, columns 0..320: where the robot is now
+    - [0.8125, 0.875, 0.0, 0.5, 0.2]    # rows 390..420
+    - [0.6875, 0.75, 0.0, 0.5, 0.1]     # rows 330..360
+  min_area_frac: 0.0000977      # 30 px² of 640x480
+
+steering:
+  measure: max_x                # the PID acts on the largest strip centre (the original), or: centroid
+  kp: 6.4                       # rad/s per frame width of error (0.01 rad/s per px at 640)
+  ki: 0.0
+  kd: 0.0
+  setpoint_frac: 0.125          # 80 px of 640: where the line sits when the robot is centred
+  wz_limit_radps: 0.8
+  heading_gain: 0.0             # feed-forward from the line's bearing (rad/s per rad)
+  curve_x_frac: 0.3125          # 200 px: beyond it the line sweeps right in a curve ...
+  curve_wz_radps: -0.45         # ... taken at this fixed rate
+  cruise_speed_mps: 0.15
+  slow_speed_mps: 0.10
+  stale_s: 0.5                  # a gap in the frames this long resets the PID integral
+  line_lost_s: 0.5              # without a line, coast this long on the last steering, then stop
+
+signs:
+  confidence: {go: 0.8, right: 0.8, park: 0.8, red: 0.8, green: 0.8, crosswalk: 0.8}
+  light_confirm_s: 0.0          # a light counts once seen this long ...
+  light_clear_s: 0.1            # ... and is forgotten after this long unseen
+  red_lost_s: 2.0               # a red stop ends at green, or after red is unseen this long
+  red_anywhere: false           # the original obeys lights only while slowing for a crosswalk
+  red_min_area_frac: 0.0
+  red_max_area_frac: 1.0
+  right_area_frac: 0.00488      # 1500 px²: a right sign this big arms the turn
+  right_confirm_s: 0.0
+  right_delay_m: 0.0            # drive on this far before turning
+  right_min_turn_deg: 45.0      # the turn ends after at least this much turning ...
+  right_end_s: 0.2              # ... once the line is back left of curve_x this long (6 frames)
+  right_timeout_s: 8.0
+  crosswalk_band: [0.9167, 0.9583]   # rows 440..460: the nearest crosswalk is close
+  crosswalk_confirm_s: 0.15     # 5 frames at 30 Hz
+  crosswalk_distance_m: 0.4     # drive slowly this far
+  park_x_frac: 0.9375           # 600 px: the park sign is passing the right edge ...
+  park_y_frac: 0.3125           # ... below row 150
+  park_confirm_s: 0.0
+
+park:
+  plan: auto                    # strafe (mecanum), two_arc (differential, Ackermann), or auto
+  forward_m: 0.25
+  forward_speed_mps: 0.15
+  strafe_m: 0.25
+  strafe_speed_mps: 0.15
+  arc_radius_m: 0.35            # two_arc only
+  reverse_speed_mps: 0.10
+
+chassis:
+  kind: mecanum                 # mecanum, differential or ackermann
+  wheelbase_m: 0.216
+  track_m: 0.195
+  wheel_diameter_m: 0.097
+  max_linear_mps: 0.5
+  max_angular_radps: 2.0
+  max_steer_deg: 37.0           # Ackermann only
+
+detector:
+  # model: my_signs.onnx        # default: the model shipped with selfdrive
+  iou: 0.4
+  max_rate_hz: 15.0
+
+run:
+  command_rate_hz: 30.0
+  watchdog_s: 0.1               # no fresh frame for this long: the robot gets a zero command

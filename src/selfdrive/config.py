@@ -1,0 +1,469 @@
+"""Configuration: one YAML file loaded into frozen, validated dataclasses.
+
+Every pixel threshold is stored as a fraction of the frame width or height, so one
+config serves a 320x240, a 640x480 and a 1280x720 camera. The defaults are the original
+JetAuto program's numbers at 640x480 (see ``examples/selfdrive.yaml`` for each value
+next to its original pixel figure).
+
+A Hiwonder ``lab_config.yaml`` is accepted as the colour thresholds: either name it in
+``lane.lab_config`` or pass it to :func:`load_lab_config`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from selfdrive.errors import ConfigError
+from selfdrive.types import CLASS_NAMES
+
+# The original's reference frame: its pixel numbers were tuned at this size.
+REF_W_PX = 640
+REF_H_PX = 480
+
+
+def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict:
+    return {"range": (lo, hi, lo_open)}
+
+
+@dataclass(frozen=True, slots=True)
+class StripSpec:
+    """One lane ROI strip as fractions of the frame: rows y0..y1, columns x0..x1, and its weight."""
+
+    y0: float
+    y1: float
+    x0: float
+    x1: float
+    weight: float
+
+    def pixels(self, width_px: int, height_px: int) -> tuple[int, int, int, int]:
+        """The strip as integer pixel bounds (y0, y1, x0, x1) for a frame of this size."""
+        return (
+            int(round(self.y0 * height_px)),
+            int(round(self.y1 * height_px)),
+            int(round(self.x0 * width_px)),
+            int(round(self.x1 * width_px)),
+        )
+
+
+def _default_strips() -> tuple[StripSpec, ...]:
+    # the nearest strip dominates: it is where the robot is now
+    return (
+        StripSpec(450 / 480, 480 / 480, 0.0, 320 / 640, 0.7),
+        StripSpec(390 / 480, 420 / 480, 0.0, 320 / 640, 0.2),
+        StripSpec(330 / 480, 360 / 480, 0.0, 320 / 640, 0.1),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class LaneConfig:
+    """Lane perception: which colour is the line and where to look for it."""
+
+    color: str = "yellow"
+    lab_min: tuple[int, int, int] = (135, 129, 132)
+    lab_max: tuple[int, int, int] = (255, 255, 255)
+    #: A Hiwonder lab_config.yaml whose entry for ``color`` replaces lab_min/lab_max.
+    lab_config: str | None = None
+    #: Section of the Hiwonder file: Stereo (depth camera) or Mono (USB camera).
+    lab_section: str = "Stereo"
+    blur_sigma: float = field(default=3.0, metadata=_rng(0.0, 20.0))
+    strips: tuple[StripSpec, ...] = field(default_factory=_default_strips)
+    #: Smallest contour that counts as line, as a fraction of the frame area (30 px² at 640x480).
+    min_area_frac: float = field(default=30 / (REF_W_PX * REF_H_PX), metadata=_rng(0.0, 1.0))
+
+    def __post_init__(self) -> None:
+        for name in ("lab_min", "lab_max"):
+            vals = getattr(self, name)
+            if len(vals) != 3 or any(not 0 <= v <= 255 for v in vals):
+                raise ValueError(f"{name} must be three values in 0..255, got {list(vals)}")
+        if any(lo > hi for lo, hi in zip(self.lab_min, self.lab_max)):
+            raise ValueError(f"lab_min {list(self.lab_min)} exceeds lab_max {list(self.lab_max)}")
+        if not self.strips:
+            raise ValueError("strips must name at least one strip")
+        for s in self.strips:
+            if not (0.0 <= s.y0 < s.y1 <= 1.0 and 0.0 <= s.x0 < s.x1 <= 1.0):
+                raise ValueError(f"strips: each strip needs 0 <= y0 < y1 <= 1 and 0 <= x0 < x1 <= 1, got {s}")
+            if s.weight <= 0:
+                raise ValueError(f"strips: weights must be positive, got {s.weight}")
+
+
+@dataclass(frozen=True, slots=True)
+class SteeringConfig:
+    """Lane control: PID on the line position, curve rule and speeds.
+
+    The error is measured in frame widths, so ``kp`` of 6.4 rad/s per frame width is the
+    original's 0.01 rad/s per pixel at 640 px.
+    """
+
+    #: Which lane measurement the PID acts on: ``max_x`` (the original) or ``centroid``.
+    measure: str = "max_x"
+    kp: float = field(default=6.4, metadata=_rng(0.0, None))
+    ki: float = field(default=0.0, metadata=_rng(0.0, None))
+    kd: float = field(default=0.0, metadata=_rng(0.0, None))
+    #: Where the line should be, as a fraction of the frame width (80 px at 640).
+    setpoint_frac: float = field(default=80 / REF_W_PX, metadata=_rng(0.0, 1.0))
+    wz_limit_radps: float = field(default=0.8, metadata=_rng(0.0, 10.0, lo_open=True))
+    #: Feed-forward from the line's bearing: wz += heading_gain * angle (rad/s per rad).
+    heading_gain: float = field(default=0.0, metadata=_rng(None, None))
+    #: Line beyond this fraction of the width means a right curve (200 px at 640).
+    curve_x_frac: float = field(default=200 / REF_W_PX, metadata=_rng(0.0, 1.0))
+    curve_wz_radps: float = field(default=-0.45, metadata=_rng(-10.0, 10.0))
+    cruise_speed_mps: float = field(default=0.15, metadata=_rng(0.0, 2.0))
+    slow_speed_mps: float = field(default=0.10, metadata=_rng(0.0, 2.0))
+    #: Frames older than this reset the PID integral (the measurement is no longer current).
+    stale_s: float = field(default=0.5, metadata=_rng(0.0, None, lo_open=True))
+    #: Without a line the robot keeps the last steering for this long, then stops.
+    line_lost_s: float = field(default=0.5, metadata=_rng(0.0, None))
+
+    def __post_init__(self) -> None:
+        if self.measure not in ("max_x", "centroid"):
+            raise ValueError(f"measure must be 'max_x' or 'centroid', got {self.measure!r}")
+        if self.slow_speed_mps > self.cruise_speed_mps:
+            raise ValueError("slow_speed_mps must not exceed cruise_speed_mps")
+
+
+@dataclass(frozen=True, slots=True)
+class ClassConfidence:
+    """Smallest score that counts, per class (the original used 0.8 for all)."""
+
+    go: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+    right: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+    park: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+    red: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+    green: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+    crosswalk: float = field(default=0.8, metadata=_rng(0.0, 1.0))
+
+    def of(self, class_name: str) -> float:
+        return float(getattr(self, class_name)) if class_name in CLASS_NAMES else 1.01
+
+
+@dataclass(frozen=True, slots=True)
+class SignsConfig:
+    """The sign and light state machine. Sizes are fractions of the frame; times are seconds."""
+
+    confidence: ClassConfidence = field(default_factory=ClassConfidence)
+    #: A light must be seen this long before it counts, and is forgotten after this long unseen.
+    light_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
+    light_clear_s: float = field(default=0.1, metadata=_rng(0.0, None))
+    #: Red holds the robot until green, or until red has been unseen for this long.
+    red_lost_s: float = field(default=2.0, metadata=_rng(0.0, None))
+    #: Obey red lights everywhere, not only while slowing for a crosswalk (the original).
+    red_anywhere: bool = False
+    #: Red lights outside this box-area band are ignored (fractions of the frame area).
+    red_min_area_frac: float = field(default=0.0, metadata=_rng(0.0, 1.0))
+    red_max_area_frac: float = field(default=1.0, metadata=_rng(0.0, 1.0))
+    #: Right-turn sign: box area that arms the turn (1500 px² at 640x480), held this long.
+    right_area_frac: float = field(default=1500 / (REF_W_PX * REF_H_PX), metadata=_rng(0.0, 1.0))
+    right_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
+    #: Distance driven on after the turn is armed before turning (0: turn at once, as the original).
+    right_delay_m: float = field(default=0.0, metadata=_rng(0.0, None))
+    #: The turn ends once at least this much is turned (counted from the commands) ...
+    right_min_turn_deg: float = field(default=45.0, metadata=_rng(0.0, 360.0))
+    #: ... and the line is back left of curve_x for this long (6 frames at 30 Hz).
+    right_end_s: float = field(default=0.2, metadata=_rng(0.0, None))
+    #: The turn gives up (back to lane keeping) after this long.
+    right_timeout_s: float = field(default=8.0, metadata=_rng(0.0, None, lo_open=True))
+    #: Crosswalk: the nearest box centre inside this band of rows (440..460 of 480) ...
+    crosswalk_band: tuple[float, float] = (440 / REF_H_PX, 460 / REF_H_PX)
+    #: ... for this long starts the slow-down (5 frames at 30 Hz).
+    crosswalk_confirm_s: float = field(default=0.15, metadata=_rng(0.0, None))
+    #: Distance driven slowly after the slow-down starts (0.4 m in the original).
+    crosswalk_distance_m: float = field(default=0.4, metadata=_rng(0.0, None))
+    #: Park sign box centre beyond these fractions starts the park (600 of 640, 150 of 480).
+    park_x_frac: float = field(default=600 / REF_W_PX, metadata=_rng(0.0, 1.0))
+    park_y_frac: float = field(default=150 / REF_H_PX, metadata=_rng(0.0, 1.0))
+    park_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
+
+    def __post_init__(self) -> None:
+        lo, hi = self.crosswalk_band
+        if not 0.0 <= lo < hi <= 1.0:
+            raise ValueError(f"crosswalk_band must satisfy 0 <= low < high <= 1, got {list(self.crosswalk_band)}")
+        if self.red_min_area_frac > self.red_max_area_frac:
+            raise ValueError("red_min_area_frac must not exceed red_max_area_frac")
+
+
+@dataclass(frozen=True, slots=True)
+class ParkConfig:
+    """The park manoeuvre. ``plan`` is ``auto`` (by chassis kind), ``strafe`` or ``two_arc``."""
+
+    plan: str = "auto"
+    forward_m: float = field(default=0.25, metadata=_rng(0.0, 5.0))
+    forward_speed_mps: float = field(default=0.15, metadata=_rng(0.0, 2.0, lo_open=True))
+    strafe_m: float = field(default=0.25, metadata=_rng(0.0, 5.0))
+    strafe_speed_mps: float = field(default=0.15, metadata=_rng(0.0, 2.0, lo_open=True))
+    #: Turning radius of each arc of the two-arc reverse park.
+    arc_radius_m: float = field(default=0.35, metadata=_rng(0.0, 10.0, lo_open=True))
+    reverse_speed_mps: float = field(default=0.10, metadata=_rng(0.0, 2.0, lo_open=True))
+
+    def __post_init__(self) -> None:
+        if self.plan not in ("auto", "strafe", "two_arc"):
+            raise ValueError(f"plan must be auto, strafe or two_arc, got {self.plan!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ChassisConfig:
+    """The robot's drive: its kind, geometry (JetAuto defaults) and speed limits."""
+
+    kind: str = "mecanum"
+    wheelbase_m: float = field(default=0.216, metadata=_rng(0.0, 5.0, lo_open=True))
+    track_m: float = field(default=0.195, metadata=_rng(0.0, 5.0, lo_open=True))
+    wheel_diameter_m: float = field(default=0.097, metadata=_rng(0.0, 2.0, lo_open=True))
+    max_linear_mps: float = field(default=0.5, metadata=_rng(0.0, 10.0, lo_open=True))
+    max_angular_radps: float = field(default=2.0, metadata=_rng(0.0, 20.0, lo_open=True))
+    #: Ackermann only: the largest steering angle.
+    max_steer_deg: float = field(default=37.0, metadata=_rng(0.0, 89.0, lo_open=True))
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("mecanum", "differential", "ackermann"):
+            raise ValueError(f"kind must be mecanum, differential or ackermann, got {self.kind!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorConfig:
+    """The sign detector: a model path (None = the shipped model) and its NMS IoU."""
+
+    model: str | None = None
+    iou: float = field(default=0.4, metadata=_rng(0.0, 1.0))
+    #: The detector sees the scene through its own worker at most this often.
+    max_rate_hz: float = field(default=15.0, metadata=_rng(0.0, 1000.0, lo_open=True))
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    """The run loop: command rate and the watchdog."""
+
+    command_rate_hz: float = field(default=30.0, metadata=_rng(0.0, 1000.0, lo_open=True))
+    #: With no fresh frame for this long the robot is sent a zero command.
+    watchdog_s: float = field(default=0.1, metadata=_rng(0.0, 10.0, lo_open=True))
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    """Everything selfdrive needs to drive."""
+
+    lane: LaneConfig = field(default_factory=LaneConfig)
+    steering: SteeringConfig = field(default_factory=SteeringConfig)
+    signs: SignsConfig = field(default_factory=SignsConfig)
+    park: ParkConfig = field(default_factory=ParkConfig)
+    chassis: ChassisConfig = field(default_factory=ChassisConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+
+# --- loading ---------------------------------------------------------------------------
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    """Convert a YAML value to the annotated type, or raise ValueError naming what was expected."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, key)
+            except ValueError as err:
+                errors.append(str(err))
+        raise ValueError(errors[0] if errors else f"expected {tp}")
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, (list, tuple)) and tp is StripSpec:
+            if len(value) != 5:
+                raise ValueError("expected [y0, y1, x0, x1, weight]")
+            value = dict(zip(("y0", "y1", "x0", "x1", "weight"), value))
+        if not isinstance(value, dict):
+            raise ValueError(f"expected a mapping, got {type(value).__name__}")
+        return _build(tp, value, key)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"expected a list, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ValueError(f"expected a list of {len(args)} values, got {len(value)}")
+        return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"expected a finite number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"expected an integer, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"expected a string, got {value!r}")
+        return value
+    raise ValueError(f"unsupported type {_type_name(tp)}")
+
+
+def _build(cls: type, data: dict, prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for raw_key, value in data.items():
+        key = f"{prefix}.{raw_key}" if prefix else str(raw_key)
+        if raw_key not in fields:
+            known = ", ".join(fields)
+            raise ConfigError(f"unknown key '{key}' (known keys here: {known})")
+        f = fields[raw_key]
+        try:
+            conv = _convert(hints[raw_key], value, key)
+        except ConfigError:
+            raise
+        except ValueError as err:
+            raise ConfigError(f"key '{key}': {err}") from None
+        lo, hi, lo_open = f.metadata.get("range", (None, None, False))
+        if isinstance(conv, float):
+            if lo is not None and (conv < lo or (lo_open and conv == lo)):
+                bound = ">" if lo_open else ">="
+                raise ConfigError(f"key '{key}' is {conv}, it must be {bound} {lo}")
+            if hi is not None and conv > hi:
+                raise ConfigError(f"key '{key}' is {conv}, it must be <= {hi}")
+        kwargs[raw_key] = conv
+    try:
+        return cls(**kwargs)
+    except ValueError as err:
+        where = prefix or "top level"
+        raise ConfigError(f"section '{where}': {err}") from None
+
+
+def config_from_dict(data: dict | None, source: str = "<config>") -> Config:
+    """Build a validated :class:`Config` from a plain mapping (as YAML gives)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping, got {type(data).__name__}")
+    try:
+        cfg = _build(Config, data, "")
+    except ConfigError as err:
+        raise ConfigError(f"{source}: {err}") from None
+    if cfg.lane.lab_config:
+        lab_path = Path(cfg.lane.lab_config)
+        if not lab_path.is_absolute() and source not in ("<config>",):
+            lab_path = Path(source).parent / lab_path
+        lo, hi = load_lab_config(lab_path, cfg.lane.color, cfg.lane.lab_section)
+        cfg = dataclasses.replace(cfg, lane=dataclasses.replace(cfg.lane, lab_min=lo, lab_max=hi))
+    return cfg
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"Config file '{path}' does not exist. Check the path.") from None
+    except IsADirectoryError:
+        raise ConfigError(f"Config file '{path}' is a directory, not a YAML file.") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"Could not read config file '{path}': {err}.") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"Config file '{path}' is not valid YAML{where}. Fix the syntax.") from None
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a selfdrive YAML config; ``None`` gives the defaults."""
+    if path is None:
+        return Config()
+    p = Path(path)
+    data = _read_yaml(p)
+    # A bare Hiwonder file passed as the config: take its thresholds, defaults for the rest.
+    if isinstance(data, dict) and "lab" in data and "lane" not in data:
+        lo, hi = _lab_entry(data, p, "yellow", "Stereo")
+        return Config(lane=LaneConfig(lab_min=lo, lab_max=hi, lab_config=str(p)))
+    return config_from_dict(data, str(p))
+
+
+def _lab_entry(data: Any, path: Path, color: str, section: str) -> tuple[tuple, tuple]:
+    if not isinstance(data, dict) or not isinstance(data.get("lab"), dict):
+        raise ConfigError(f"'{path}' is not a Hiwonder lab_config.yaml: it has no 'lab' mapping.")
+    sections = data["lab"]
+    if section not in sections:
+        raise ConfigError(
+            f"'{path}' has no section 'lab.{section}' (it has: {', '.join(map(str, sections))})."
+        )
+    colors = sections[section]
+    if not isinstance(colors, dict) or color not in colors:
+        have = ", ".join(map(str, colors)) if isinstance(colors, dict) else "none"
+        raise ConfigError(f"'{path}' has no colour 'lab.{section}.{color}' (it has: {have}).")
+    entry = colors[color]
+    out = []
+    for bound in ("min", "max"):
+        vals = entry.get(bound) if isinstance(entry, dict) else None
+        ok = (
+            isinstance(vals, list)
+            and len(vals) == 3
+            and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in vals)
+        )
+        if not ok:
+            raise ConfigError(
+                f"'{path}': key 'lab.{section}.{color}.{bound}' must be three integers in 0..255, "
+                f"got {vals!r}."
+            )
+        out.append(tuple(vals))
+    if any(lo > hi for lo, hi in zip(out[0], out[1])):
+        raise ConfigError(f"'{path}': 'lab.{section}.{color}' has min above max.")
+    return out[0], out[1]
+
+
+def load_lab_config(
+    path: str | Path, color: str = "yellow", section: str = "Stereo"
+) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """Read one colour's (min, max) LAB thresholds from a Hiwonder ``lab_config.yaml``."""
+    p = Path(path)
+    return _lab_entry(_read_yaml(p), p, color, section)
+
+
+def dump_lab_config(
+    lab_min: tuple[int, int, int],
+    lab_max: tuple[int, int, int],
+    color: str = "yellow",
+    section: str = "Stereo",
+    size_px: tuple[int, int] = (REF_W_PX, REF_H_PX),
+    existing: dict | None = None,
+) -> str:
+    """A Hiwonder-compatible lab_config.yaml text with this colour's thresholds set."""
+    data = existing if existing is not None else {"lab": {}}
+    data.setdefault("lab", {}).setdefault(section, {})[color] = {
+        "min": [int(v) for v in lab_min],
+        "max": [int(v) for v in lab_max],
+    }
+    data["size"] = {"height": [int(size_px[1])], "width": [int(size_px[0])]}
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def config_to_dict(cfg: Config) -> dict:
+    """The config as plain data (for telemetry headers and ``--print-config``)."""
+
+    def conv(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(cfg)

@@ -1,0 +1,268 @@
+"""The driving core: one pure step from (state, lane, detections, time) to (state, command, debug).
+
+The run loop holds the :class:`DriveState` and calls :meth:`Driver.step` once per frame.
+Detections arrive at the detector's own pace: pass ``None`` when no new detector result
+came with this frame, and a (possibly empty) tuple when one did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from selfdrive.config import Config
+from selfdrive.control import maneuver
+from selfdrive.control.kinematics import limit_twist
+from selfdrive.control.pid import PidGains, PidOutput, PidState, pid_step
+from selfdrive.control.signs import Debounce, Mode, SignCues, Transition, cues_from_detections
+from selfdrive.types import STOP, Detection, LaneObservation, Twist
+
+
+@dataclass(frozen=True, slots=True)
+class DriveState:
+    """Everything the core remembers between frames. Build it with :meth:`Driver.initial_state`."""
+
+    mode: Mode = Mode.LANE
+    mode_since_s: float = 0.0
+    last_t_s: float | None = None
+    last_cmd: Twist = STOP
+    pid: PidState = field(default_factory=PidState)
+    last_line_t_s: float | None = None
+    # debounced cues
+    red: Debounce = field(default_factory=Debounce)
+    green: Debounce = field(default_factory=Debounce)
+    crosswalk: Debounce = field(default_factory=Debounce)
+    right: Debounce = field(default_factory=Debounce)
+    park: Debounce = field(default_factory=Debounce)
+    #: The crosswalk must leave the near band before it can start another slow-down.
+    crosswalk_armed: bool = True
+    #: Distance covered since the slow-down began (from the commands sent).
+    slow_travelled_m: float = 0.0
+    #: A right turn is armed and waits ``right_delay_m`` before turning.
+    right_pending: bool = False
+    right_pending_m: float = 0.0
+    turned_rad: float = 0.0
+    line_back: Debounce = field(default_factory=Debounce)
+    right_done_s: float | None = None
+    plan: maneuver.PlanState | None = None
+    held_from: Mode | None = None
+    parked_once: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class StepDebug:
+    """Why the core commanded what it did (for telemetry and overlays)."""
+
+    mode: Mode
+    transitions: tuple[Transition, ...]
+    reason: str
+    pid: PidOutput | None = None
+    cues: SignCues | None = None
+    measurement_frac: float | None = None
+
+    def as_dict(self) -> dict[str, object]:
+        out: dict[str, object] = {"mode": self.mode.value, "reason": self.reason}
+        if self.pid is not None:
+            out["pid"] = {
+                "p": round(self.pid.p, 5),
+                "i": round(self.pid.i, 5),
+                "d": round(self.pid.d, 5),
+                "clipped": self.pid.clipped,
+            }
+        if self.transitions:
+            out["transitions"] = [t.as_dict() for t in self.transitions]
+        return out
+
+
+class Driver:
+    """The core step, configured once. Holds no mutable state of its own."""
+
+    def __init__(self, cfg: Config | None = None) -> None:
+        self.cfg = cfg if cfg is not None else Config()
+        st = self.cfg.steering
+        self.gains = PidGains(
+            kp=st.kp,
+            ki=st.ki,
+            kd=st.kd,
+            out_min=-st.wz_limit_radps,
+            out_max=st.wz_limit_radps,
+            stale_s=st.stale_s,
+        )
+        # fail at construction, not in the middle of a run, if the plan cannot work
+        self.park_plan = maneuver.park_plan(self.cfg.park, self.cfg.chassis.kind)
+
+    def initial_state(self, t_s: float = 0.0) -> DriveState:
+        return DriveState(mode=Mode.LANE, mode_since_s=t_s)
+
+    # -- operator requests ------------------------------------------------------------
+
+    def hold(self, state: DriveState, t_s: float, reason: str = "operator stop") -> tuple[DriveState, Transition | None]:
+        """Put the robot into a held stop (from the live view or a fault); aborts any plan."""
+        if state.mode is Mode.HELD:
+            return state, None
+        plan = maneuver.abort(state.plan) if state.plan is not None else None
+        tr = Transition(t_s, state.mode, Mode.HELD, reason)
+        return dataclasses.replace(
+            state, mode=Mode.HELD, mode_since_s=t_s, held_from=state.mode, plan=plan, last_cmd=STOP
+        ), tr
+
+    def resume(self, state: DriveState, t_s: float) -> tuple[DriveState, Transition | None]:
+        """Leave a held stop and go back to lane keeping (a parked robot stays parked)."""
+        if state.mode is not Mode.HELD:
+            return state, None
+        to = Mode.PARKED if state.parked_once else Mode.LANE
+        tr = Transition(t_s, Mode.HELD, to, "resumed")
+        return dataclasses.replace(state, mode=to, mode_since_s=t_s, held_from=None, pid=PidState()), tr
+
+    # -- the step -----------------------------------------------------------------------
+
+    def step(
+        self,
+        state: DriveState,
+        lane: LaneObservation,
+        detections: tuple[Detection, ...] | None,
+        t_s: float,
+    ) -> tuple[DriveState, Twist, StepDebug]:
+        cfg = self.cfg
+        sc = cfg.signs
+        w, h = lane.width_px, lane.height_px
+        transitions: list[Transition] = []
+
+        # distance and turn covered since the last step, from the command that was in force
+        dt = 0.0 if state.last_t_s is None else max(0.0, t_s - state.last_t_s)
+        dt = min(dt, cfg.steering.stale_s)
+        moved_m = math.hypot(state.last_cmd.vx_mps, state.last_cmd.vy_mps) * dt
+        turned = abs(state.last_cmd.wz_radps) * dt
+
+        cues = None
+        if detections is not None:
+            cues = cues_from_detections(detections, sc, w, h)
+            clear = sc.light_clear_s
+            state = dataclasses.replace(
+                state,
+                red=state.red.update(cues.red, t_s, clear),
+                green=state.green.update(cues.green, t_s, clear),
+                crosswalk=state.crosswalk.update(cues.crosswalk_near, t_s, clear),
+                right=state.right.update(cues.right_big, t_s, clear),
+                park=state.park.update(cues.park_passing, t_s, clear),
+            )
+        if lane.found:
+            state = dataclasses.replace(state, last_line_t_s=t_s)
+
+        red_on = state.red.active(t_s, sc.light_confirm_s, sc.light_clear_s)
+        green_on = state.green.active(t_s, sc.light_confirm_s, sc.light_clear_s)
+
+        def go(to: Mode, reason: str) -> None:
+            nonlocal state
+            transitions.append(Transition(t_s, state.mode, to, reason))
+            state = dataclasses.replace(state, mode=to, mode_since_s=t_s)
+
+        # re-arm the crosswalk once it has left the near band
+        if not state.crosswalk_armed and state.crosswalk.since_s is None:
+            state = dataclasses.replace(state, crosswalk_armed=True)
+
+        mode = state.mode
+        # --- transitions that can interrupt lane keeping, most important first
+        if mode in (Mode.LANE, Mode.SLOW):
+            if state.park.active(t_s, sc.park_confirm_s, sc.light_clear_s) and not state.parked_once:
+                state = dataclasses.replace(state, plan=maneuver.start(self.park_plan, t_s))
+                go(Mode.PARKING, "park sign passing the right edge")
+            elif sc.red_anywhere and red_on and not green_on:
+                go(Mode.RED_STOP, "red light")
+            elif mode is Mode.SLOW and red_on and not green_on:
+                go(Mode.RED_STOP, "red light at the crosswalk")
+            elif (
+                mode is Mode.LANE
+                and state.crosswalk_armed
+                and state.crosswalk.active(t_s, sc.crosswalk_confirm_s, sc.light_clear_s)
+            ):
+                state = dataclasses.replace(state, slow_travelled_m=0.0, crosswalk_armed=False)
+                go(Mode.SLOW, "crosswalk ahead")
+            elif mode is Mode.SLOW:
+                state = dataclasses.replace(state, slow_travelled_m=state.slow_travelled_m + moved_m)
+                if state.slow_travelled_m >= sc.crosswalk_distance_m:
+                    go(Mode.LANE, f"crosswalk passed ({state.slow_travelled_m:.2f} m)")
+
+            cooled = state.right_done_s is None or t_s - state.right_done_s > 2.0
+            if (
+                state.mode in (Mode.LANE, Mode.SLOW)
+                and not state.right_pending
+                and cooled
+                and state.right.active(t_s, sc.right_confirm_s, sc.light_clear_s)
+            ):
+                state = dataclasses.replace(state, right_pending=True, right_pending_m=0.0)
+            if state.right_pending and state.mode in (Mode.LANE, Mode.SLOW):
+                state = dataclasses.replace(state, right_pending_m=state.right_pending_m + moved_m)
+                if state.right_pending_m >= sc.right_delay_m:
+                    state = dataclasses.replace(
+                        state, right_pending=False, turned_rad=0.0, line_back=Debounce()
+                    )
+                    go(Mode.TURN_RIGHT, "right-turn sign")
+        elif mode is Mode.RED_STOP:
+            if green_on:
+                go(Mode.SLOW, "green light")
+            elif state.red.unseen_for_s(t_s) >= sc.red_lost_s:
+                go(Mode.SLOW, f"red light unseen for {sc.red_lost_s:g} s")
+        elif mode is Mode.TURN_RIGHT:
+            state = dataclasses.replace(state, turned_rad=state.turned_rad + turned)
+            curve_px = cfg.steering.curve_x_frac * w
+            back = lane.found and lane.max_x_px <= curve_px
+            state = dataclasses.replace(state, line_back=state.line_back.update(back, t_s, 0.0))
+            if state.turned_rad >= math.radians(sc.right_min_turn_deg) and state.line_back.active(
+                t_s, sc.right_end_s, 0.0
+            ):
+                state = dataclasses.replace(state, right_done_s=t_s, pid=PidState())
+                go(Mode.LANE, f"lane re-acquired after {math.degrees(state.turned_rad):.0f} deg")
+            elif t_s - state.mode_since_s > sc.right_timeout_s:
+                state = dataclasses.replace(state, right_done_s=t_s, pid=PidState())
+                go(Mode.LANE, "right turn timed out")
+
+        # --- the command for the mode we are now in
+        pid_out = None
+        meas = None
+        mode = state.mode
+        if mode is Mode.PARKING:
+            plan_state, cmd = maneuver.advance(state.plan, t_s)
+            state = dataclasses.replace(state, plan=plan_state)
+            reason = f"park: {plan_state.segment.label}" if plan_state.segment else "park: done"
+            if plan_state.done:
+                state = dataclasses.replace(state, parked_once=True)
+                go(Mode.PARKED, "park manoeuvre complete")
+                cmd = STOP
+        elif mode in (Mode.PARKED, Mode.HELD, Mode.RED_STOP):
+            cmd, reason = STOP, mode.value
+        elif mode is Mode.TURN_RIGHT:
+            cmd = Twist(cfg.steering.cruise_speed_mps, 0.0, cfg.steering.curve_wz_radps)
+            reason = "turning right"
+        else:
+            speed = cfg.steering.slow_speed_mps if mode is Mode.SLOW else cfg.steering.cruise_speed_mps
+            state, cmd, pid_out, meas, reason = self._follow(state, lane, speed, t_s)
+
+        cmd = limit_twist(cmd, cfg.chassis)
+        state = dataclasses.replace(state, last_t_s=t_s, last_cmd=cmd)
+        return state, cmd, StepDebug(state.mode, tuple(transitions), reason, pid_out, cues, meas)
+
+    def _follow(
+        self, state: DriveState, lane: LaneObservation, speed_mps: float, t_s: float
+    ) -> tuple[DriveState, Twist, PidOutput | None, float | None, str]:
+        st = self.cfg.steering
+        w = lane.width_px
+        if not lane.found:
+            lost_s = math.inf if state.last_line_t_s is None else t_s - state.last_line_t_s
+            # no line: the PID starts over; coast on the last steering briefly, then stop
+            state = dataclasses.replace(state, pid=PidState())
+            if lost_s <= st.line_lost_s:
+                return state, Twist(speed_mps, 0.0, state.last_cmd.wz_radps), None, None, "line lost: coasting"
+            return state, STOP, None, None, "line lost: stopped"
+        if lane.max_x_px > st.curve_x_frac * w:
+            # the line sweeps right: a right curve, taken at the fixed rate
+            state = dataclasses.replace(state, pid=PidState())
+            return state, Twist(speed_mps, 0.0, st.curve_wz_radps), None, lane.max_x_px / w, "right curve"
+        x = lane.max_x_px if st.measure == "max_x" else lane.x_px
+        meas = x / w
+        pid, out = pid_step(self.gains, state.pid, st.setpoint_frac, meas, t_s)
+        wz = out.output + st.heading_gain * math.radians(lane.angle_deg)
+        wz = min(max(wz, -st.wz_limit_radps), st.wz_limit_radps)
+        state = dataclasses.replace(state, pid=pid)
+        return state, Twist(speed_mps, 0.0, wz), out, meas, "lane keeping"

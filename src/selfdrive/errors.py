@@ -1,0 +1,28 @@
+"""The one error hierarchy of selfdrive.
+
+Every error a user can cause (bad config, a missing file, an unknown URI, a device that
+is not there) is a :class:`SelfdriveError`. The CLI prints its message on one line and
+exits with code 2; anything else is a bug.
+"""
+
+from __future__ import annotations
+
+
+class SelfdriveError(Exception):
+    """Base class of every error selfdrive raises on purpose."""
+
+
+class ConfigError(SelfdriveError):
+    """A config or scenario file is missing, malformed, or has a bad key or value."""
+
+
+class SourceError(SelfdriveError):
+    """A frame source cannot be opened or delivered a bad frame."""
+
+
+class ChassisError(SelfdriveError):
+    """A chassis cannot be opened or a command cannot be delivered."""
+
+
+class DetectorError(SelfdriveError):
+    """A detector model cannot be loaded or run."""

@@ -1,0 +1,1 @@
+"""Pure perception: images in, frozen observations out. No clock, no IO."""
