@@ -1,0 +1,322 @@
+"""Open adapters from URI-like strings through plain dicts of schemes.
+
+Sources (:func:`open_source`):
+
+- ``clip.mp4`` or ``file:clip.mp4``: a video file (``?fps=25``);
+- ``recorded/``, ``file:recorded`` or ``folder:recorded``: an image folder (``?fps=15``);
+- ``0``, ``/dev/video0``, ``camera:0`` or ``camera:/dev/video0``: a camera
+  (``?width=640&height=480&fps=30``).
+
+Every source also takes ``expect_size=640x480`` (or ``expect_size=(640, 480)`` from Python).
+
+Chassis (:func:`open_chassis`):
+
+- ``none``: a :class:`~selfdrive.io.chassis.NullChassis` (``?history=100``);
+- ``serial``, ``serial:/dev/ttyUSB0``, ``serial:/dev/ttyACM0?baud=115200&protocol=text``: a
+  :class:`~selfdrive.io.chassis.SerialChassis` (options ``baud``, ``protocol``,
+  ``low_battery_mv``, ``wheelbase_m``, ``track_m``, ``wheel_diameter_m``; from Python also
+  ``twist_to_rps``).
+
+A factory is called as ``factory(uri, options)``: ``uri`` is the parsed :class:`Uri` (its
+``query`` holds the ``?k=v`` options as strings) and ``options`` the caller's keyword options.
+Add or replace a scheme with :func:`register_source` / :func:`register_chassis`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qsl
+
+from selfdrive.errors import ChassisError, SelfdriveError, SourceError
+from selfdrive.io.base import Chassis, FrameSource
+
+_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.\-]+):(.*)$", re.DOTALL)
+_VIDEO_DEVICE = re.compile(r"^/dev/video\d+$")
+
+
+@dataclass(frozen=True, slots=True)
+class Uri:
+    """A parsed adapter URI: ``scheme:target?key=value&...``; ``text`` is the original string."""
+
+    text: str
+    scheme: str
+    target: str
+    query: Mapping[str, str] = field(default_factory=dict)
+
+
+SourceFactory = Callable[[Uri, Mapping[str, Any]], FrameSource]
+ChassisFactory = Callable[[Uri, Mapping[str, Any]], Chassis]
+
+
+def parse_uri(text: str, error: type[SelfdriveError] = SelfdriveError) -> Uri:
+    """Split ``scheme[:target][?k=v&...]``; a repeated option raises ``error``."""
+    head, sep, query_text = text.partition("?")
+    scheme, _, target = head.partition(":")
+    query: dict[str, str] = {}
+    for key, value in parse_qsl(query_text, keep_blank_values=True) if sep else ():
+        if key in query:
+            raise error(f"Option '{key}' is given twice in '{text}'; give it once.")
+        query[key] = value
+    return Uri(text, scheme.lower(), target, query)
+
+
+class _Options:
+    """A factory's options: URI query strings (converted) and keyword options (used as given).
+
+    A keyword option wins over the same key in the URI. :meth:`finish` rejects leftovers.
+    """
+
+    def __init__(self, uri: Uri, options: Mapping[str, Any], error: type[SelfdriveError]):
+        self.uri = uri
+        self.query = dict(uri.query)
+        self.options = dict(options)
+        self.error = error
+        self.known: list[str] = []
+
+    def take(self, name: str, convert: Callable[[str], Any], default: Any = None) -> Any:
+        self.known.append(name)
+        if name in self.options:
+            self.query.pop(name, None)
+            return self.options.pop(name)
+        if name not in self.query:
+            return default
+        text = self.query.pop(name)
+        try:
+            return convert(text)
+        except ValueError as err:
+            raise self.error(
+                f"Option '{name}' in '{self.uri.text}' has a bad value '{text}': {err}."
+            ) from None
+
+    def finish(self) -> None:
+        extra = sorted(set(self.query) | set(self.options))
+        if extra:
+            raise self.error(
+                f"Unknown option '{extra[0]}' for '{self.uri.text}'; known options: "
+                f"{', '.join(self.known) or 'none'}."
+            )
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError("it must be a positive integer") from None
+    if value <= 0:
+        raise ValueError("it must be a positive integer")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError("it must be a positive number") from None
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError("it must be a positive number")
+    return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep:
+        raise ValueError("write it as WIDTHxHEIGHT, for example 640x480")
+    return (_positive_int(width), _positive_int(height))
+
+
+def _choice(*choices: str) -> Callable[[str], str]:
+    def convert(text: str) -> str:
+        if text not in choices:
+            raise ValueError(f"use one of {', '.join(choices)}")
+        return text
+
+    return convert
+
+
+def _python_only(text: str) -> Any:
+    raise ValueError("this option can only be given from Python, not in a URI")
+
+
+def _drop_none(**kwargs: Any) -> dict[str, Any]:
+    return {k: v for k, v in kwargs.items() if v is not None}
+
+
+# -- sources ----------------------------------------------------------------------------------
+
+
+def _open_folder(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    from selfdrive.io.sources import ImageFolderSource
+
+    opts = _Options(uri, options, SourceError)
+    kwargs = _drop_none(
+        fps=opts.take("fps", _positive_float), expect_size=opts.take("expect_size", _size)
+    )
+    opts.finish()
+    return ImageFolderSource(uri.target, **kwargs)
+
+
+def _open_file(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    from selfdrive.io.sources import VideoFileSource
+
+    if not uri.target:
+        raise SourceError(f"Source '{uri.text}' names no file; give one, as in file:clip.mp4.")
+    if Path(uri.target).is_dir():
+        return _open_folder(uri, options)
+    opts = _Options(uri, options, SourceError)
+    kwargs = _drop_none(
+        fps=opts.take("fps", _positive_float), expect_size=opts.take("expect_size", _size)
+    )
+    opts.finish()
+    return VideoFileSource(uri.target, **kwargs)
+
+
+def _open_camera(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    from selfdrive.io.sources import CameraSource
+
+    opts = _Options(uri, options, SourceError)
+    kwargs = _drop_none(
+        width=opts.take("width", _positive_int),
+        height=opts.take("height", _positive_int),
+        fps=opts.take("fps", _positive_float),
+        expect_size=opts.take("expect_size", _size),
+        clock=opts.take("clock", _python_only),
+    )
+    opts.finish()
+    target = uri.target or "0"
+    device: int | str = int(target) if target.isdigit() else target
+    return CameraSource(device, **kwargs)
+
+
+def _reserved(kind: str, error: type[SelfdriveError]) -> Callable[[Uri, Mapping[str, Any]], Any]:
+    def factory(uri: Uri, options: Mapping[str, Any]) -> Any:
+        raise error(
+            f"The '{uri.scheme}' {kind} in '{uri.text}' is not available in this installation; "
+            f"use another {kind} scheme."
+        )
+
+    return factory
+
+
+#: Source schemes. ``ros`` (a ROS image topic), ``rosbag`` (a recorded bag) and ``sim`` (the
+#: built-in simulator) are hook points: their entries are replaced with real factories.
+SOURCE_SCHEMES: dict[str, SourceFactory] = {
+    "file": _open_file,
+    "folder": _open_folder,
+    "camera": _open_camera,
+    "ros": _reserved("source", SourceError),
+    "rosbag": _reserved("source", SourceError),
+    "sim": _reserved("source", SourceError),
+}
+
+
+def open_source(uri: str, **options: Any) -> FrameSource:
+    """Open a frame source from ``uri``; keyword ``options`` go to its factory.
+
+    An existing path wins over a scheme; a bare integer or ``/dev/videoN`` is a camera;
+    otherwise ``scheme:target?k=v`` picks an entry of :data:`SOURCE_SCHEMES`.
+    """
+    text = str(uri).strip()
+    known = ", ".join(sorted(SOURCE_SCHEMES))
+    if not text:
+        raise SourceError("The source is empty; give a video file, an image folder or a camera.")
+    if text.isdigit() or _VIDEO_DEVICE.match(text):
+        return SOURCE_SCHEMES["camera"](Uri(text, "camera", text), options)
+    if Path(text).exists():
+        return SOURCE_SCHEMES["file"](Uri(text, "file", text), options)
+    if not _SCHEME.match(text):
+        raise SourceError(
+            f"Source '{text}' does not exist; give an existing video file or image folder, "
+            f"a camera (0 or /dev/video0), or scheme:target with a scheme of {known}."
+        )
+    parsed = parse_uri(text, SourceError)
+    factory = SOURCE_SCHEMES.get(parsed.scheme)
+    if factory is None:
+        raise SourceError(
+            f"Source scheme '{parsed.scheme}' in '{text}' is unknown; known schemes: {known}."
+        )
+    return factory(parsed, options)
+
+
+# -- chassis ----------------------------------------------------------------------------------
+
+
+def _open_none(uri: Uri, options: Mapping[str, Any]) -> Chassis:
+    from selfdrive.io.chassis import NullChassis
+
+    opts = _Options(uri, options, ChassisError)
+    history = opts.take("history", _positive_int, 100)
+    opts.finish()
+    return NullChassis(history=history)
+
+
+def _open_serial(uri: Uri, options: Mapping[str, Any]) -> Chassis:
+    from selfdrive.io import rrc
+    from selfdrive.io.chassis import SerialChassis
+
+    opts = _Options(uri, options, ChassisError)
+    kwargs: dict[str, Any] = {
+        "baud": opts.take("baud", _positive_int, 1_000_000),
+        "protocol": opts.take("protocol", _choice("rrc", "text"), "rrc"),
+        "low_battery_mv": opts.take("low_battery_mv", _positive_int, 10_500),
+    }
+    geometry = _drop_none(
+        wheelbase_m=opts.take("wheelbase_m", _positive_float),
+        track_m=opts.take("track_m", _positive_float),
+        wheel_diameter_m=opts.take("wheel_diameter_m", _positive_float),
+    )
+    twist_to_rps = opts.take("twist_to_rps", _python_only)
+    opts.finish()
+    if twist_to_rps is not None and geometry:
+        raise ChassisError(
+            f"Chassis '{uri.text}' got both twist_to_rps and wheel geometry; give only one."
+        )
+    if twist_to_rps is None:
+        twist_to_rps = functools.partial(rrc.mecanum_board_rps, **geometry)
+    return SerialChassis(uri.target or "/dev/ttyACM0", twist_to_rps=twist_to_rps, **kwargs)
+
+
+#: Chassis schemes. ``ros`` (publish geometry_msgs/Twist) and ``sim`` (the simulator's vehicle)
+#: are hook points: their entries are replaced with real factories.
+CHASSIS_SCHEMES: dict[str, ChassisFactory] = {
+    "none": _open_none,
+    "serial": _open_serial,
+    "ros": _reserved("chassis", ChassisError),
+    "sim": _reserved("chassis", ChassisError),
+}
+
+
+def open_chassis(uri: str, **options: Any) -> Chassis:
+    """Open a chassis from ``uri`` (``none``, ``serial[:DEVICE][?k=v&...]``, ...)."""
+    text = str(uri).strip()
+    parsed = parse_uri(text, ChassisError)
+    factory = CHASSIS_SCHEMES.get(parsed.scheme)
+    if factory is None:
+        raise ChassisError(
+            f"Chassis '{text}' is unknown; known schemes: {', '.join(sorted(CHASSIS_SCHEMES))}."
+        )
+    return factory(parsed, options)
+
+
+def register_source(scheme: str, factory: SourceFactory) -> None:
+    """Add or replace the source scheme ``scheme`` (two or more lower-case characters)."""
+    SOURCE_SCHEMES[_check_scheme(scheme, SourceError)] = factory
+
+
+def register_chassis(scheme: str, factory: ChassisFactory) -> None:
+    """Add or replace the chassis scheme ``scheme`` (two or more lower-case characters)."""
+    CHASSIS_SCHEMES[_check_scheme(scheme, ChassisError)] = factory
+
+
+def _check_scheme(scheme: str, error: type[SelfdriveError]) -> str:
+    if not re.fullmatch(r"[a-z][a-z0-9+.\-]+", scheme):
+        raise error(
+            f"Scheme name '{scheme}' is not valid; use two or more lower-case letters, digits "
+            "or + . -."
+        )
+    return scheme

@@ -1,0 +1,249 @@
+"""Frame sources: a video file, a folder of images (optionally with recorded timestamps), a camera.
+
+Every source delivers BGR uint8 HxWx3 frames and checks them: a frame of the wrong channel count,
+pixel type or (with ``expect_size=(w, h)``) size raises SourceError instead of reaching perception.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+
+from selfdrive.errors import SourceError
+from selfdrive.io.base import SourceBase, check_frame_image
+from selfdrive.types import Frame
+
+#: Frame rate assumed when a file does not say, frames per second.
+DEFAULT_FPS = 30.0
+#: Image file suffixes an image folder is read from (case-insensitive).
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+#: Index file of a recorded folder, one JSON object per line: ``{"frame": i, "t_s": t, "file": f}``.
+INDEX_FILE = "frames.jsonl"
+
+
+def _valid_fps(value: float | None) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) and value > 0 else None
+
+
+class VideoFileSource(SourceBase):
+    """Frames of a video file; frame ``i`` has ``t_s = i / fps`` with the file's frame rate.
+
+    ``fps`` overrides the file's rate; when neither is known, 30 fps is assumed.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        fps: float | None = None,
+        expect_size: tuple[int, int] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.expect_size = expect_size
+        if not self.path.exists():
+            raise SourceError(f"Video file '{self.path}' does not exist; check the path.")
+        if self.path.is_dir():
+            raise SourceError(
+                f"Video file '{self.path}' is a folder; open it as an image folder instead."
+            )
+        if fps is not None and _valid_fps(fps) is None:
+            raise SourceError(f"Frame rate {fps!r} for '{self.path}' must be a positive number.")
+        self._cap = cv2.VideoCapture(str(self.path))
+        if not self._cap.isOpened():
+            self._cap.release()
+            raise SourceError(
+                f"Could not open video file '{self.path}': OpenCV cannot decode it. "
+                "Check that it is a video such as .mp4 or .avi."
+            )
+        self.fps = _valid_fps(fps) or _valid_fps(self._cap.get(cv2.CAP_PROP_FPS)) or DEFAULT_FPS
+        self._index = 0
+        self._closed = False
+
+    @property
+    def frame_count(self) -> int:
+        """Number of frames the container declares (may be approximate for some codecs)."""
+        return max(0, int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT)))
+
+    def read(self) -> Frame | None:
+        if self._closed:
+            return None
+        ok, image = self._cap.read()
+        if not ok or image is None:
+            return None
+        origin = f"frame {self._index} of '{self.path}'"
+        frame = Frame(
+            check_frame_image(image, origin, self.expect_size), self._index / self.fps, self._index
+        )
+        self._index += 1
+        return frame
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._cap.release()
+
+
+@dataclass(frozen=True, slots=True)
+class _Entry:
+    file: Path
+    t_s: float
+    index: int
+
+
+def _read_index(folder: Path) -> list[_Entry]:
+    index_path = folder / INDEX_FILE
+    entries: list[_Entry] = []
+    try:
+        lines = index_path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as err:
+        raise SourceError(f"Could not read '{index_path}': {err}.") from err
+    for line_no, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        where = f"line {line_no} of '{index_path}'"
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as err:
+            raise SourceError(
+                f"The {where} is not valid JSON ({err.msg}); fix or delete it."
+            ) from err
+        if not isinstance(record, dict):
+            raise SourceError(
+                f'The {where} is not a JSON object; expected {{"t_s": .., "file": ..}}.'
+            )
+        name, t_s = record.get("file"), record.get("t_s")
+        if not isinstance(name, str) or not name:
+            raise SourceError(f'The {where} has no "file" name; add the image file name.')
+        if isinstance(t_s, bool) or not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
+            raise SourceError(
+                f"The {where} has t_s={t_s!r}; it must be a finite number of seconds."
+            )
+        frame_no = record.get("frame", len(entries))
+        if isinstance(frame_no, bool) or not isinstance(frame_no, int) or frame_no < 0:
+            raise SourceError(f"The {where} has frame={frame_no!r}; it must be an integer >= 0.")
+        path = folder / name
+        if not path.is_file():
+            raise SourceError(f"The {where} names '{name}', which is not in '{folder}'.")
+        entries.append(_Entry(path, float(t_s), frame_no))
+    if not entries:
+        raise SourceError(f"Index file '{index_path}' lists no frames; delete it or add frames.")
+    return entries
+
+
+class ImageFolderSource(SourceBase):
+    """Frames from the images in a folder.
+
+    If the folder holds ``frames.jsonl`` (as ``--record DIR`` writes it), that file sets the order,
+    the timestamps (``t_s``) and the frame indices. Otherwise the ``.png/.jpg/.jpeg/.bmp`` files are
+    read in name order with ``t_s = i / fps``.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        fps: float = DEFAULT_FPS,
+        expect_size: tuple[int, int] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.expect_size = expect_size
+        if not self.path.is_dir():
+            what = "is not a folder" if self.path.exists() else "does not exist"
+            raise SourceError(f"Image folder '{self.path}' {what}; check the path.")
+        if _valid_fps(fps) is None:
+            raise SourceError(f"Frame rate {fps!r} for '{self.path}' must be a positive number.")
+        if (self.path / INDEX_FILE).is_file():
+            self._entries = _read_index(self.path)
+        else:
+            files = sorted(
+                p for p in self.path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES
+            )
+            if not files:
+                raise SourceError(
+                    f"Image folder '{self.path}' has no {'/'.join(IMAGE_SUFFIXES)} images; "
+                    "check the path."
+                )
+            self._entries = [_Entry(p, i / fps, i) for i, p in enumerate(files)]
+        self._next = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def read(self) -> Frame | None:
+        if self._next >= len(self._entries):
+            return None
+        entry = self._entries[self._next]
+        self._next += 1
+        # IMREAD_UNCHANGED: a grey or 16-bit image must be reported, not silently converted
+        image = cv2.imread(str(entry.file), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise SourceError(
+                f"Could not read image '{entry.file}'; it is damaged or not an image."
+            )
+        origin = f"image '{entry.file}'"
+        return Frame(check_frame_image(image, origin, self.expect_size), entry.t_s, entry.index)
+
+    def close(self) -> None:
+        self._next = len(self._entries)
+
+
+class CameraSource(SourceBase):
+    """Live frames from a camera: a device index, a ``/dev/videoN`` path, or any capture string
+    OpenCV accepts (an RTSP URL, a video file for testing).
+
+    ``width``, ``height`` (px) and ``fps`` are requests to the driver. ``t_s`` is ``clock()`` read
+    as each frame arrives.
+    """
+
+    def __init__(
+        self,
+        device: int | str = 0,
+        width: int | None = None,
+        height: int | None = None,
+        fps: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        expect_size: tuple[int, int] | None = None,
+    ) -> None:
+        self.device = device
+        self.expect_size = expect_size
+        self._clock = clock
+        self._cap = cv2.VideoCapture(device)
+        if not self._cap.isOpened():
+            self._cap.release()
+            raise SourceError(
+                f"Could not open camera '{device}': no device answered. "
+                "Check the cable and that no other program uses it."
+            )
+        for prop, value in (
+            (cv2.CAP_PROP_FRAME_WIDTH, width),
+            (cv2.CAP_PROP_FRAME_HEIGHT, height),
+            (cv2.CAP_PROP_FPS, fps),
+        ):
+            if value is not None:
+                self._cap.set(prop, float(value))
+        self._index = 0
+        self._closed = False
+
+    def read(self) -> Frame | None:
+        if self._closed:
+            return None
+        ok, image = self._cap.read()
+        t_s = self._clock()
+        if not ok or image is None:
+            raise SourceError(
+                f"Camera '{self.device}' stopped delivering frames after {self._index} frame(s); "
+                "check the cable and that no other program uses it."
+            )
+        origin = f"frame {self._index} of camera '{self.device}'"
+        frame = Frame(check_frame_image(image, origin, self.expect_size), t_s, self._index)
+        self._index += 1
+        return frame
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._cap.release()
