@@ -1,0 +1,100 @@
+"""Where step records go: a JSON-lines telemetry file and an annotated video."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import IO
+
+import cv2
+import numpy as np
+
+from selfdrive.annotate import annotate
+from selfdrive.errors import SourceError
+
+
+class TelemetryWriter:
+    """Writes one JSON object per step to a ``.jsonl`` file, flushed per line so nothing is lost."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+        except OSError as err:
+            raise SourceError(f"Could not write telemetry to '{self.path}': {err.strerror}.") from err
+        self.lines = 0
+
+    def __call__(self, rec) -> None:  # rec: selfdrive.app.StepRecord
+        self.write(rec.telemetry())
+
+    def write(self, obj: dict) -> None:
+        assert self._fh is not None, "telemetry writer already closed"
+        self._fh.write(json.dumps(obj, separators=(",", ":")) + "\n")
+        self._fh.flush()
+        self.lines += 1
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> TelemetryWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class VideoWriter:
+    """Writes frames to an MP4 file (codec mp4v), opened lazily at the first frame's size."""
+
+    def __init__(self, path: str | Path, fps: float = 30.0) -> None:
+        self.path = Path(path)
+        self.fps = fps
+        self._writer: cv2.VideoWriter | None = None
+        self.frames = 0
+
+    def write(self, image: np.ndarray) -> None:
+        if self._writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            h, w = image.shape[:2]
+            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            if not self._writer.isOpened():
+                raise SourceError(f"Could not open video '{self.path}' for writing.")
+        self._writer.write(image)
+        self.frames += 1
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class AnnotatedVideoSink:
+    """A run-loop sink that draws each step's overlay and writes it to a video."""
+
+    def __init__(self, writer: VideoWriter, setpoint_frac: float | None = None) -> None:
+        self.writer = writer
+        self.setpoint_frac = setpoint_frac
+
+    def render(self, rec) -> np.ndarray:
+        w = rec.frame.image.shape[1]
+        return annotate(
+            rec.frame.image,
+            rec.lane,
+            rec.detections or (),
+            rec.state.mode.value,
+            rec.cmd,
+            setpoint_px=None if self.setpoint_frac is None else self.setpoint_frac * w,
+            extra=f"t {rec.frame.t_s:6.2f} s  frame {rec.frame.index}",
+        )
+
+    def __call__(self, rec) -> None:
+        self.writer.write(self.render(rec))
