@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from selfdrive.errors import SelfdriveError, SourceError
+from selfdrive.errors import LoopFault, SelfdriveError, SourceError
 
 #: Exit code for usage and input errors (bad config, missing file, unknown URI, ...).
 EXIT_INPUT = 2
@@ -30,7 +30,10 @@ def handles_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except SelfdriveError as err:
-            _fail(str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__)
+            msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            if isinstance(err, LoopFault):
+                _fail(f"{msg} The robot was stopped.", code=1)
+            _fail(msg)
         except KeyboardInterrupt:
             click.echo("Interrupted; the robot was sent a stop.", err=True)
             sys.exit(130)
@@ -105,7 +108,7 @@ def replay(clip: str, out_dir: str, config_path: str | None, max_frames: int | N
     _print_summary(summary, out)
 
 
-def _print_summary(summary: Any, out: Path) -> None:
+def _print_summary(summary: Any, out: Path | None) -> None:
     click.echo(
         f"{summary.frames} frames, {summary.sim_or_clip_s:.1f} s of clip in {summary.wall_s:.1f} s "
         f"({summary.fps:.0f} fps); latency p50 {summary.latency_ms_p50:.2f} ms, p95 {summary.latency_ms_p95:.2f} ms"
@@ -115,13 +118,123 @@ def _print_summary(summary: Any, out: Path) -> None:
         click.echo(f"modes: {modes}")
     else:
         click.echo(f"mode: {summary.final_mode} throughout")
-    click.echo(f"wrote {out}/")
+    if out is not None:
+        click.echo(f"wrote {out}/")
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def run() -> None:
-    """Drive a robot live from a camera, ROS topic or recording (not available yet)."""
-    _not_yet("run", "the live robot IO issue")
+def _open_detector(spec: str | None, cfg: Any) -> Any:
+    """``none`` -> no detector; a path -> that ONNX model; default -> the shipped model if any."""
+    if spec is not None and spec.lower() == "none":
+        return None
+    try:
+        from selfdrive.io import onnx as onnx_io
+    except ImportError:  # pragma: no cover - onnxruntime is a hard dependency
+        return None
+    path = spec or cfg.detector.model
+    if path is None:
+        shipped = getattr(onnx_io, "SHIPPED_MODEL_PATH", None)
+        if shipped is None or not Path(shipped).exists():
+            click.echo("note: no sign model is shipped yet; driving with lane keeping only.", err=True)
+            return None
+        path = str(shipped)
+    conf = {name: cfg.signs.confidence.of(name) for name in ("go", "right", "park", "red", "green", "crosswalk")}
+    return onnx_io.OnnxDetector(path, conf=min(conf.values()), iou=cfg.detector.iou)
+
+
+@main.command()
+@click.option("--source", "source_uri", required=True,
+              help="Camera (/dev/video0 or an index), video file, image folder, ros:/topic or a bag.")
+@click.option("--chassis", "chassis_uri", default="none", show_default=True,
+              help="serial[:DEVICE][?baud=N&protocol=rrc|text], ros[:TOPIC] or none (dry run).")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="selfdrive YAML config or a Hiwonder lab_config.yaml.")
+@click.option("--detector", "detector_spec", default=None,
+              help="An ONNX model (YOLOv5 or YOLOv8 export), or 'none'. Default: the shipped model.")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Stop after this many seconds.")
+@click.option("--max-frames", type=click.IntRange(min=1), default=None, help="Stop after this many frames.")
+@click.option("--record", "record_dir", type=click.Path(file_okay=False), default=None,
+              help="Save raw frames with timestamps and telemetry here (replay them with 'selfdrive replay DIR').")
+@click.option("--size", "size", default=None, help="Camera frame size WxH, e.g. 640x480.")
+@click.option("--fps", type=click.FloatRange(min=0.1), default=None, help="Camera frame rate.")
+@click.option("--topic", default=None, help="Image topic inside a rosbag.")
+@handles_errors
+def run(
+    source_uri: str,
+    chassis_uri: str,
+    config_path: str | None,
+    detector_spec: str | None,
+    duration_s: float | None,
+    max_frames: int | None,
+    record_dir: str | None,
+    size: str | None,
+    fps: float | None,
+    topic: str | None,
+) -> None:
+    """Drive a robot live from a camera, a ROS topic or a recording.
+
+    The newest frame always wins, the detector runs in its own thread, and a watchdog
+    stops the robot if commands go stale. Ctrl+C or SIGTERM stop the robot and exit.
+    """
+    import signal
+    import threading
+
+    from selfdrive.app import run_live
+    from selfdrive.config import load_config
+    from selfdrive.control.driver import Driver
+    from selfdrive.control.kinematics import twist_to_board_rps
+    from selfdrive.io.registry import open_chassis, open_source
+    from selfdrive.io.sinks import FrameRecorder, TelemetryWriter
+
+    cfg = load_config(config_path)
+    driver = Driver(cfg)
+    src_opts: dict[str, Any] = {}
+    if size is not None:
+        try:
+            w, h = (int(v) for v in size.lower().split("x"))
+        except ValueError:
+            raise click.BadParameter(f"size '{size}' is not WxH, e.g. 640x480", param_hint="--size") from None
+        src_opts.update(width=w, height=h)
+    if fps is not None:
+        src_opts["fps"] = fps
+    if topic is not None:
+        src_opts["topic"] = topic
+    chassis_opts: dict[str, Any] = {}
+    if chassis_uri.split(":", 1)[0].split("?", 1)[0] == "serial" and "protocol=text" not in chassis_uri:
+        import functools
+
+        chassis_opts["twist_to_rps"] = functools.partial(twist_to_board_rps, cfg=cfg.chassis)
+    detector = _open_detector(detector_spec, cfg)
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with open_chassis(chassis_uri, **chassis_opts) as chassis, open_source(source_uri, **src_opts) as source:
+            sinks: list[Any] = []
+            recorder = telemetry = None
+            if record_dir is not None:
+                recorder = FrameRecorder(record_dir)
+                telemetry = TelemetryWriter(Path(record_dir) / "telemetry.jsonl")
+                sinks += [recorder, telemetry]
+            try:
+                from selfdrive.io.sources import CameraSource
+
+                live = isinstance(source, CameraSource) or source_uri.startswith("ros:")
+                summary = run_live(source, chassis, driver, detector=detector, sinks=sinks,
+                                   max_frames=max_frames, duration_s=duration_s, stop=stop, pace=not live)
+            finally:
+                if recorder is not None:
+                    recorder.close()
+                if telemetry is not None:
+                    telemetry.close()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    _print_summary(summary, Path(record_dir) if record_dir else None)
+    click.echo(f"stopped: {summary.stopped_by}")
 
 
 @main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})

@@ -26,3 +26,8 @@ class ChassisError(SelfdriveError):
 
 class DetectorError(SelfdriveError):
     """A detector model cannot be loaded or run."""
+
+
+class LoopFault(SelfdriveError):
+    """The run loop stopped the robot because a part failed while driving (perception, detector,
+    source). Not an input error: the CLI exits with 1."""

@@ -98,3 +98,58 @@ class AnnotatedVideoSink:
 
     def __call__(self, rec) -> None:
         self.writer.write(self.render(rec))
+
+
+class FrameRecorder:
+    """Saves raw frames as PNG plus ``frames.jsonl`` (frame, t_s, file) in a background thread.
+
+    The folder plays back with ``selfdrive replay DIR`` (the image-folder source reads the
+    same index). Frames queue up rather than being dropped, and ``close`` waits for them.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        import queue
+        import threading
+
+        self.folder = Path(folder)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._index = (self.folder / "frames.jsonl").open("w", encoding="utf-8")
+        except OSError as err:
+            raise SourceError(f"Could not record into '{self.folder}': {err.strerror}.") from err
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._drain, name="selfdrive-recorder", daemon=True)
+        self._thread.start()
+        self.written = 0
+        self.error: BaseException | None = None
+
+    def __call__(self, rec) -> None:
+        self._queue.put((rec.frame.index, rec.frame.t_s, rec.frame.image))
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            index, t_s, image = item
+            name = f"frame_{index:06d}.png"
+            try:
+                if not cv2.imwrite(str(self.folder / name), image):
+                    raise OSError(f"could not write {name}")
+                self._index.write(json.dumps({"frame": index, "t_s": round(t_s, 6), "file": name}) + "\n")
+                self._index.flush()
+                self.written += 1
+            except OSError as err:
+                self.error = err
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._index.close()
+
+    def __enter__(self) -> FrameRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,304 @@
+"""The live run loop's fail-safes: every way out and every fault sends the robot a zero command.
+
+Real parts where they can run here: a board emulator on a pseudo-terminal behind the real
+serial chassis, real video files written with OpenCV, and ``selfdrive run`` as a real
+process receiving real signals.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from selfdrive.app import GuardedChassis, LoopFault, Watchdog, run_live
+from selfdrive.config import Config, RunConfig
+from selfdrive.control.driver import Driver
+from selfdrive.errors import ChassisError, SourceError
+from selfdrive.io.base import ChassisBase, SourceBase
+from selfdrive.io.chassis import SerialChassis
+from selfdrive.types import STOP, Frame, Twist
+
+YELLOW_BGR = (0, 180, 255)
+
+
+def line_image(x_px: int = 80) -> np.ndarray:
+    img = np.full((480, 640, 3), 45, np.uint8)
+    cv2.line(img, (x_px, 480), (x_px + 30, 300), YELLOW_BGR, 12)
+    return img
+
+
+class ListSource(SourceBase):
+    """Delivers frames, then (if ``freeze``) blocks like an unplugged camera until closed."""
+
+    def __init__(self, n: int, freeze: bool = False, image: np.ndarray | None = None) -> None:
+        self.n, self.freeze, self.i = n, freeze, 0
+        self.image = line_image() if image is None else image
+        self.released = threading.Event()
+
+    def read(self) -> Frame | None:
+        if self.i >= self.n:
+            if self.freeze:
+                self.released.wait(10.0)
+            return None
+        self.i += 1
+        return Frame(self.image, self.i / 30.0, self.i - 1)
+
+    def close(self) -> None:
+        self.released.set()
+
+
+class RecordingChassis(ChassisBase):
+    """Keeps every command with the monotonic time it arrived."""
+
+    def __init__(self) -> None:
+        self.log: list[tuple[float, Twist]] = []
+        self.got_stop_after_motion = threading.Event()
+
+    def send(self, cmd: Twist) -> None:
+        self.log.append((time.monotonic(), cmd))
+        if cmd.is_zero() and any(not c.is_zero() for _, c in self.log):
+            self.got_stop_after_motion.set()
+
+    def close(self) -> None:
+        pass
+
+
+class ManualClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_watchdog_stops_the_robot_only_once_commands_are_stale():
+    chassis = RecordingChassis()
+    clock = ManualClock()
+    guard = GuardedChassis(chassis, clock)
+    guard.send(Twist(0.15, 0.0, 0.1))
+    dog = Watchdog(guard, timeout_s=0.1, clock=clock)
+    dog.feed()
+    dog.start()
+    try:
+        clock.t = 0.09
+        assert not chassis.got_stop_after_motion.wait(0.15)  # 0.09 s old: still fresh
+        clock.t = 0.101
+        assert chassis.got_stop_after_motion.wait(2.0)
+        assert chassis.log[-1][1] == STOP
+        assert dog.fired == 1
+    finally:
+        dog.halt()
+
+
+def test_a_frozen_camera_gets_the_robot_stopped_by_the_watchdog():
+    chassis = RecordingChassis()
+    source = ListSource(5, freeze=True)
+    stop = threading.Event()
+    done: list = []
+    t = threading.Thread(target=lambda: done.append(run_live(source, chassis, Driver(), stop=stop)))
+    t.start()
+    try:
+        assert chassis.got_stop_after_motion.wait(5.0), "no zero command after the frames stopped"
+        moving = [ts for ts, c in chassis.log if not c.is_zero()]
+        first_stop = next(ts for ts, c in chassis.log if c.is_zero() and ts > moving[-1])
+        # the watchdog, not the loop's exit, sent it: the loop is still waiting for frames
+        assert t.is_alive()
+        assert first_stop > moving[-1]
+    finally:
+        stop.set()
+        source.close()
+        t.join(5.0)
+    assert not t.is_alive()
+    assert chassis.log[-1][1] == STOP
+
+
+class FailingDriver(Driver):
+    def __init__(self, fail_at: int, result: str = "raise") -> None:
+        super().__init__(Config(run=RunConfig(watchdog_s=0.5)))
+        self.calls, self.fail_at, self.result = 0, fail_at, result
+
+    def step(self, state, lane, detections, t_s):
+        self.calls += 1
+        state, cmd, dbg = super().step(state, lane, detections, t_s)
+        if self.calls >= self.fail_at:
+            if self.result == "raise":
+                raise RuntimeError("perception blew up")
+            cmd = Twist(math.nan, 0.0, math.inf)
+        return state, cmd, dbg
+
+
+def test_a_perception_fault_stops_the_robot_and_ends_the_run():
+    chassis = RecordingChassis()
+    with pytest.raises(LoopFault, match="Perception or control failed on frame 3: perception blew up"):
+        run_live(ListSource(20), chassis, FailingDriver(fail_at=4), pace=True)
+    assert any(not c.is_zero() for _, c in chassis.log)
+    assert chassis.log[-1][1] == STOP
+
+
+class FailingDetector:
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def detect(self, image):
+        self.calls += 1
+        raise RuntimeError("model exploded")
+
+
+def test_a_detector_fault_stops_the_robot_and_ends_the_run():
+    chassis = RecordingChassis()
+    with pytest.raises(LoopFault, match="The detector failed: model exploded"):
+        run_live(ListSource(10_000, freeze=True), chassis, Driver(), detector=FailingDetector())
+    assert chassis.log[-1][1] == STOP
+
+
+def test_a_non_finite_command_never_reaches_the_chassis():
+    chassis = RecordingChassis()
+    summary = run_live(ListSource(10), chassis, FailingDriver(fail_at=3, result="nan"), pace=True)
+    assert all(c.is_finite() for _, c in chassis.log)
+    assert summary.final_mode == "held"
+    assert any(t.reason == "non-finite command" for t in summary.transitions)
+    # from the bad step on, only stops were sent
+    sent = [c for _, c in chassis.log]
+    assert sent[-1] == STOP and not sent[-2].vx_mps
+
+
+def test_normal_exit_ends_with_a_zero_command():
+    chassis = RecordingChassis()
+    summary = run_live(ListSource(6), chassis, Driver(), pace=True)
+    assert summary.frames >= 1
+    assert chassis.log[0][1] == STOP  # zero at start-up, as the original does
+    assert chassis.log[-1][1] == STOP
+    assert any(not c.is_zero() for _, c in chassis.log)
+
+
+def test_a_frame_of_the_wrong_size_is_rejected_with_the_robot_stopped():
+    chassis = RecordingChassis()
+    with pytest.raises(SourceError, match="is 640x480 but the run expects 320x240"):
+        run_live(ListSource(3), chassis, Driver(), expect_size=(320, 240))
+    assert chassis.log[-1][1] == STOP
+
+
+def test_max_frames_ends_the_run():
+    chassis = RecordingChassis()
+    summary = run_live(ListSource(10_000, freeze=True), chassis, Driver(), max_frames=4, pace=True)
+    assert summary.frames == 4
+    assert summary.stopped_by == "max frames"
+    assert chassis.log[-1][1] == STOP
+
+
+def test_a_serial_port_that_disappears_stops_the_loop_with_a_chassis_error(board):
+    with SerialChassis(board.port) as chassis:
+        board.wait_for_setpoints(0)
+        source = ListSource(10_000, freeze=True)
+        result: list = []
+
+        def drive():
+            try:
+                run_live(source, chassis, Driver(), pace=True)
+            except ChassisError as err:
+                result.append(err)
+
+        t = threading.Thread(target=drive)
+        t.start()
+        board.wait_for_setpoints(3)
+        board.unplug()
+        t.join(10.0)
+        source.close()
+    assert not t.is_alive()
+    assert result and "serial" in str(result[0]).lower()
+
+
+# --- the CLI as a real process ---------------------------------------------------------------
+
+
+@pytest.fixture()
+def clip(tmp_path):
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
+    for i in range(45):
+        writer.write(line_image(70 + i))
+    writer.release()
+    return path
+
+
+def _selfdrive(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "selfdrive.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def test_selfdrive_run_drives_the_serial_board_from_a_clip_and_stops_it_at_the_end(board, clip, tmp_path):
+    proc = _selfdrive("run", "--source", str(clip), "--chassis", f"serial:{board.port}",
+                      "--detector", "none", "--record", str(tmp_path / "rec"))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    points = board.wait_for_setpoints(10)
+    moving = [p for p in points if any(abs(v) > 1e-6 for v in p.values())]
+    assert moving, "the board never got a driving command"
+    fwd = moving[0]
+    # forward: left motors positive, right motors mirrored (negative)
+    assert fwd[1] > 0 and fwd[2] > 0 and fwd[3] < 0 and fwd[4] < 0
+    assert all(v == 0.0 for v in points[-1].values())
+    assert "45 frames" in out or "frames" in out
+    assert (tmp_path / "rec" / "frames.jsonl").read_text().count("\n") >= 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_the_robot_before_selfdrive_run_exits(board, tmp_path, sig):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    img = line_image(90)
+    for i in range(300):  # 10 s at 30 fps: the signal comes long before the end
+        cv2.imwrite(str(folder / f"f{i:04d}.png"), img)
+    proc = _selfdrive("run", "--source", str(folder), "--chassis", f"serial:{board.port}", "--detector", "none")
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            points = board.wait_for_setpoints(1, timeout_s=30)
+            if any(any(abs(v) > 1e-6 for v in p.values()) for p in points):
+                break
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "stop requested" in out
+    assert all(v == 0.0 for v in board.setpoints[-1].values())
+
+
+def test_selfdrive_run_with_a_missing_serial_device_prints_one_line_and_exits_2(clip):
+    proc = _selfdrive("run", "--source", str(clip), "--chassis", "serial:/dev/ttyNOPE0", "--detector", "none")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert err.strip().startswith("Error: Could not open serial port '/dev/ttyNOPE0'")
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--source", "warp:/x", "--chassis", "none"], "unknown"),
+        (["--source", "/no/such/clip.mp4", "--chassis", "none"], "/no/such/clip.mp4"),
+        (["--source", "CLIP", "--chassis", "teleport"], "teleport"),
+    ],
+)
+def test_selfdrive_run_bad_uris_print_one_line_and_exit_2(clip, args, message):
+    args = [str(clip) if a == "CLIP" else a for a in args]
+    proc = _selfdrive("run", *args, "--detector", "none")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2, (out, err)
+    assert message in err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
