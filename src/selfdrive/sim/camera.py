@@ -1,0 +1,143 @@
+"""A pinhole camera on the robot: intrinsics, mounting and world <-> pixel transforms.
+
+Camera axes follow OpenCV: x right, y down, z forward (optical axis). The camera sits
+``forward_m`` ahead of and ``lateral_m`` left of the robot centre, ``height_m`` above the
+ground, looking along the robot's heading and pitched down by ``pitch_deg``.
+
+Default calibration (height 0.25 m, 58 deg horizontal field of view, so fx = fy = 577.3 px):
+the pitch is solved so that, with the robot centred in a 0.40 m lane on a straight road, the
+yellow line (0.20 m to the left) crosses the middle of the bottom ROI strip (row 465) at
+x = 80 px, the original controller's set-point. That gives ``pitch_deg = 7.67`` (solved:
+7.666); the line is then 0.45 m ahead of the camera at row 465, the bottom row sees the
+ground 0.43 m ahead of the camera (0.53 m ahead of the robot centre), the horizon is at row
+162, and the strips at rows 390-420 and 330-360 see the ground 0.54-0.61 m and 0.71-0.84 m
+ahead of the camera. A sign face 0.16-0.27 m high, 0.3 m right of the camera, is fully in the
+image from about 0.6 m ahead outwards (its box centre crosses x = 600 px at 0.58 m).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from selfdrive.sim.world import Pose2D
+
+#: Pitch (deg) that puts a line 0.20 m to the left at x = 80 px on row 465 (see module doc).
+DEFAULT_PITCH_DEG = 7.67
+
+
+@dataclass(frozen=True, slots=True)
+class CameraSpec:
+    """Camera size, field of view and mounting on the robot."""
+
+    width_px: int = 640
+    height_px: int = 480
+    hfov_deg: float = 58.0
+    height_m: float = 0.25
+    pitch_deg: float = DEFAULT_PITCH_DEG  # down is positive
+    forward_m: float = 0.10
+    lateral_m: float = 0.0
+
+    @property
+    def fx_px(self) -> float:
+        return (self.width_px / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802 - the usual name of the intrinsic matrix
+        """3x3 intrinsics (square pixels, principal point at the image centre)."""
+        f = self.fx_px
+        return np.array([[f, 0.0, self.width_px / 2.0],
+                         [0.0, f, self.height_px / 2.0],
+                         [0.0, 0.0, 1.0]])
+
+    @property
+    def horizon_row_px(self) -> float:
+        """Image row of the horizon (the camera has no roll, so it is a horizontal line)."""
+        return self.height_px / 2.0 - self.fx_px * math.tan(math.radians(self.pitch_deg))
+
+    # -- extrinsics -------------------------------------------------------------------
+    def rotation_world_to_camera(self, pose: Pose2D) -> np.ndarray:
+        """3x3 R with p_cam = R @ (p_world - C)."""
+        cy, sy = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        p = math.radians(self.pitch_deg)
+        cp, sp = math.cos(p), math.sin(p)
+        x_c = (sy, -cy, 0.0)                 # right
+        y_c = (-sp * cy, -sp * sy, -cp)       # down (tilted forward by the pitch)
+        z_c = (cp * cy, cp * sy, -sp)         # forward, pitched down
+        return np.array([x_c, y_c, z_c])
+
+    def position_world(self, pose: Pose2D) -> np.ndarray:
+        """Camera centre C in world coordinates (x, y, z)."""
+        cy, sy = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        return np.array([pose.x_m + self.forward_m * cy - self.lateral_m * sy,
+                         pose.y_m + self.forward_m * sy + self.lateral_m * cy,
+                         self.height_m])
+
+    def world_to_camera(self, pose: Pose2D, pts_world_xyz: np.ndarray) -> np.ndarray:
+        """Nx3 world points to Nx3 camera-frame points."""
+        pts = np.asarray(pts_world_xyz, dtype=float).reshape(-1, 3)
+        return (pts - self.position_world(pose)) @ self.rotation_world_to_camera(pose).T
+
+    def camera_to_world(self, pose: Pose2D, pts_cam_xyz: np.ndarray) -> np.ndarray:
+        pts = np.asarray(pts_cam_xyz, dtype=float).reshape(-1, 3)
+        return pts @ self.rotation_world_to_camera(pose) + self.position_world(pose)
+
+    # -- projection -------------------------------------------------------------------
+    def project_points(self, pose: Pose2D,
+                       pts_world_xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (Nx2, u right, v down) and depths (N, along the optical axis).
+
+        Points with depth <= 0 are behind the camera; their pixels are meaningless.
+        """
+        pc = self.world_to_camera(pose, pts_world_xyz)
+        z = pc[:, 2]
+        safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
+        f = self.fx_px
+        uv = np.stack([f * pc[:, 0] / safe + self.width_px / 2.0,
+                       f * pc[:, 1] / safe + self.height_px / 2.0], axis=1)
+        return uv, z
+
+    def ground_homography(self, pose: Pose2D) -> np.ndarray:
+        """3x3 H mapping ground (x, y, 1) in metres to image pixels (homogeneous)."""
+        r = self.rotation_world_to_camera(pose)
+        c = self.position_world(pose)
+        m = np.column_stack([r[:, 0], r[:, 1], -r @ c])
+        return self.K @ m
+
+    def ground_to_pixel(self, pose: Pose2D, pts_ground_xy: np.ndarray) -> tuple[np.ndarray,
+                                                                                 np.ndarray]:
+        """Pixels and depths of ground points (Nx2 world x, y at z = 0)."""
+        g = np.asarray(pts_ground_xy, dtype=float).reshape(-1, 2)
+        return self.project_points(pose, np.column_stack([g, np.zeros(len(g))]))
+
+    def pixel_to_ground(self, pose: Pose2D, uv_px: np.ndarray) -> np.ndarray:
+        """World ground (x, y) seen at pixels (Nx2); rows at or above the horizon give NaN."""
+        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
+        f = self.fx_px
+        rays = np.column_stack([(uv[:, 0] - self.width_px / 2.0) / f,
+                                (uv[:, 1] - self.height_px / 2.0) / f,
+                                np.ones(len(uv))])
+        rw = rays @ self.rotation_world_to_camera(pose)   # ray directions in the world
+        c = self.position_world(pose)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -c[2] / rw[:, 2]
+        out = c[:2] + rw[:, :2] * t[:, None]
+        out[~(t > 0)] = np.nan
+        return out
+
+
+def solve_pitch_for_line_px(target_x_px: float = 80.0, row_px: float = 465.0,
+                            line_lateral_m: float = 0.20, height_m: float = 0.25,
+                            width_px: int = 640, height_px: int = 480,
+                            hfov_deg: float = 58.0) -> float:
+    """Pitch (deg, down positive) at which a straight line ``line_lateral_m`` to the left of
+    the camera's ground track appears at ``target_x_px`` on image row ``row_px``."""
+    f = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    z = f * line_lateral_m / (width_px / 2.0 - target_x_px)  # depth needed for that x
+    y = z * (row_px - height_px / 2.0) / f                 # down offset in the camera frame
+    # height = y cos(p) + z sin(p)  ->  r sin(p + phi) = height
+    r = math.hypot(y, z)
+    phi = math.atan2(y, z)
+    return math.degrees(math.asin(height_m / r) - phi)

@@ -1,0 +1,466 @@
+"""Synthetic camera images of a :class:`~selfdrive.sim.world.World`.
+
+The ground (mat and paint) is rasterised once into a texture at ``px_per_m`` with a Gaussian
+pyramid of coarser levels. Each frame warps it through the ground-plane homography, one band
+of image rows per pyramid level: the camera has no roll, so a row sees the ground at one
+depth and its footprint (texels per pixel) is the same all along it. Far bands sample a
+coarse level, which is what keeps the distant zebra and lines from shimmering.
+Above the ground: a plain background. Upright objects (signs, lights, poles) are drawn as
+projected textured quads from far to near; a quad with a corner behind the near plane is
+skipped. Optional disturbances imitate a real camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from selfdrive.errors import ConfigError
+from selfdrive.sim import textures
+from selfdrive.sim.camera import CameraSpec
+from selfdrive.sim.world import (
+    MAT_BGR,
+    WHITE_BGR,
+    YELLOW_BGR,
+    Crosswalk,
+    ParkingSlot,
+    Pose2D,
+    Route,
+    Sign,
+    TrafficLight,
+    World,
+)
+
+FLOOR_BGR = (92, 104, 112)        # the room floor around the mat
+WALL_TOP_BGR = (200, 196, 190)
+WALL_BOTTOM_BGR = (150, 150, 146)
+NEAR_M = 0.03                     # near clipping plane (camera depth)
+POLE_WIDTH_M = 0.012
+FAR_GROUND_M = 12.0               # the ground beyond this distance is drawn as floor colour
+
+#: Zebra stripe layout across the lane: (centre lateral offsets m, stripe width m).
+ZEBRA_OFFSETS_M = (-0.15, -0.075, 0.0, 0.075, 0.15)
+ZEBRA_STRIPE_W_M = 0.045
+SLOT_LINE_W_M = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class Shadow:
+    """A dark polygon on the ground (world x, y vertices in metres); ``darkness`` 0..1."""
+
+    polygon_m: tuple[tuple[float, float], ...]
+    darkness: float = 0.45
+
+
+@dataclass(frozen=True, slots=True)
+class Disturbances:
+    """Camera imperfections, all off by default.
+
+    ``gain`` scales brightness, ``color_cast_bgr`` scales each channel, ``noise_sigma`` is the
+    std of additive Gaussian noise (0..255 scale; needs an ``rng`` in :meth:`Renderer.render`),
+    ``blur_sigma_px`` a Gaussian blur, ``motion_blur_px`` the length of a horizontal box blur,
+    ``shadows`` dark ground polygons.
+    """
+
+    gain: float = 1.0
+    color_cast_bgr: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    noise_sigma: float = 0.0
+    blur_sigma_px: float = 0.0
+    motion_blur_px: int = 0
+    shadows: tuple[Shadow, ...] = field(default=())
+
+    def is_plain(self) -> bool:
+        return (self.gain == 1.0 and tuple(self.color_cast_bgr) == (1.0, 1.0, 1.0)
+                and self.noise_sigma <= 0.0 and self.blur_sigma_px <= 0.0
+                and self.motion_blur_px <= 1 and not self.shadows)
+
+
+# -- ground texture --------------------------------------------------------------------------
+
+
+def texture_matrix(world: World, px_per_m: float) -> np.ndarray:
+    """3x3 affine map from world ground (x, y, 1) to texture pixel (col, row, 1).
+
+    Texture row 0 is the mat's north edge; pixel centres sit at half-pixel positions.
+    """
+    x0, y0 = world.mat_origin_m
+    y1 = y0 + world.mat_size_m[1]
+    return np.array([[px_per_m, 0.0, -x0 * px_per_m - 0.5],
+                     [0.0, -px_per_m, y1 * px_per_m - 0.5],
+                     [0.0, 0.0, 1.0]])
+
+
+def _to_px(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.column_stack([t[0, 0] * x + t[0, 2], t[1, 1] * y + t[1, 2]])
+
+
+def _strip_polygons(route: Route, s0: float, s1: float, lat0: float, lat1: float,
+                    step_m: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Quads (as x, y arrays of 4 corners) covering route coords s0..s1, lat0..lat1."""
+    n = max(1, int(math.ceil((s1 - s0) / step_m)))
+    s = np.linspace(s0, s1, n + 1)
+    xl, yl = route.to_world(s, np.full_like(s, lat1))
+    xr, yr = route.to_world(s, np.full_like(s, lat0))
+    quads = []
+    for i in range(n):
+        quads.append((np.array([xl[i], xl[i + 1], xr[i + 1], xr[i]]),
+                      np.array([yl[i], yl[i + 1], yr[i + 1], yr[i]])))
+    return quads
+
+
+def _fill_route_band(mask: np.ndarray, t: np.ndarray, route: Route, s0: float, s1: float,
+                     lat0: float, lat1: float, step_m: float = 0.01) -> None:
+    n = max(1, int(math.ceil((s1 - s0) / step_m)))
+    s = np.linspace(s0, s1, n + 1)
+    xl, yl = route.to_world(s, np.full_like(s, lat1))
+    xr, yr = route.to_world(s, np.full_like(s, lat0))
+    pl = _to_px(t, xl, yl)
+    pr = _to_px(t, xr, yr)
+    quads = np.stack([pl[:-1], pl[1:], pr[1:], pr[:-1]], axis=1)
+    pts = [np.round(q * 16).astype(np.int32) for q in quads]
+    cv2.fillPoly(mask, pts, 255, cv2.LINE_AA, shift=4)
+
+
+def _line_mask(shape: tuple[int, int], t: np.ndarray, route: Route, lateral_m: float,
+               width_px: float) -> np.ndarray:
+    mask = np.zeros(shape, np.uint8)
+    s, _, _, _ = route.sample(0.005)
+    x, y = route.to_world(s, np.full_like(s, lateral_m))
+    pts = np.round(_to_px(t, x, y) * 16).astype(np.int32)
+    cv2.polylines(mask, [pts], route.closed, 255, max(1, int(round(width_px))), cv2.LINE_AA,
+                  shift=4)
+    return mask
+
+
+def _blend(img: np.ndarray, mask: np.ndarray, color: tuple[int, int, int]) -> None:
+    """Paint ``color`` over ``img`` in place with coverage ``mask`` (uint8 0..255)."""
+    ys, xs = np.nonzero(mask)
+    if len(ys) == 0:
+        return
+    a = (mask[ys, xs].astype(np.float32) / 255.0)[:, None]
+    src = img[ys, xs].astype(np.float32)
+    img[ys, xs] = np.clip(src * (1.0 - a) + np.array(color, np.float32) * a + 0.5,
+                          0, 255).astype(np.uint8)
+
+
+def paint_ground(world: World, px_per_m: float = 500.0) -> np.ndarray:
+    """The mat with its paint as a BGR uint8 texture (north up, see :func:`texture_matrix`)."""
+    w_px = int(math.ceil(world.mat_size_m[0] * px_per_m))
+    h_px = int(math.ceil(world.mat_size_m[1] * px_per_m))
+    t = texture_matrix(world, px_per_m)
+    img = np.empty((h_px, w_px, 3), np.uint8)
+    img[:] = MAT_BGR
+    half = world.lane_width_m / 2.0
+    lw_px = world.line_width_m * px_per_m
+    paths = world.painted_paths()
+    # the inside of each painted road, a little narrower than the road itself: another
+    # path's line inside it is a crossing, and is left unpainted there
+    inner = half - world.line_width_m / 2 - 2.0 / px_per_m  # stops 2 texels short of its lines
+    interiors = []
+    for p in paths:
+        m = np.zeros((h_px, w_px), np.uint8)
+        _fill_route_band(m, t, p, 0.0, p.length_m, -inner, inner)
+        interiors.append(m)
+    for lateral, color in ((-half, WHITE_BGR), (half, YELLOW_BGR)):
+        for i, p in enumerate(paths):
+            m = _line_mask((h_px, w_px), t, p, lateral, lw_px)
+            for j, other in enumerate(interiors):
+                if j != i:
+                    m = cv2.subtract(m, other)
+            _blend(img, m, color)
+    route = world.route
+    for cw in world.objects_of(Crosswalk):
+        m = np.zeros((h_px, w_px), np.uint8)
+        for off in ZEBRA_OFFSETS_M:
+            _fill_route_band(m, t, route, cw.s_m, cw.s_m + cw.length_m,
+                             off - ZEBRA_STRIPE_W_M / 2, off + ZEBRA_STRIPE_W_M / 2)
+        s_stop = cw.stop_line_s_m
+        inner = half - world.line_width_m / 2
+        _fill_route_band(m, t, route, s_stop - cw.stop_line_w_m / 2,
+                         s_stop + cw.stop_line_w_m / 2, -inner, inner)
+        _blend(img, m, WHITE_BGR)
+    for slot in world.objects_of(ParkingSlot):
+        m = np.zeros((h_px, w_px), np.uint8)
+        a0, a1 = slot.s_m - slot.length_m / 2, slot.s_m + slot.length_m / 2
+        b0, b1 = slot.offset_m - slot.width_m / 2, slot.offset_m + slot.width_m / 2
+        lw = SLOT_LINE_W_M
+        for (sa, sb, la, lb) in ((a0, a1, b0, b0 + lw), (a0, a1, b1 - lw, b1),
+                                 (a0, a0 + lw, b0, b1), (a1 - lw, a1, b0, b1)):
+            _fill_route_band(m, t, route, sa, sb, la, lb)
+        _blend(img, m, WHITE_BGR)
+    return img
+
+
+# -- the renderer ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Band:
+    row0: int
+    row1: int
+    level: int
+
+
+class Renderer:
+    """Draws what the robot camera sees from a pose at a time."""
+
+    def __init__(self, world: World, camera_spec: CameraSpec | None = None,
+                 px_per_m: float = 500.0, max_level: int = 6) -> None:
+        self.world = world
+        self.camera = camera_spec or CameraSpec()
+        self.px_per_m = float(px_per_m)
+        cam = self.camera
+        if cam.pitch_deg <= 0.0:
+            raise ConfigError(f"Camera pitch_deg must be > 0 (looking down), got {cam.pitch_deg}.")
+        base = paint_ground(world, self.px_per_m)
+        self._levels = [base]
+        while len(self._levels) <= max_level and min(self._levels[-1].shape[:2]) > 32:
+            self._levels.append(cv2.pyrDown(self._levels[-1]))
+        self._tex = texture_matrix(world, self.px_per_m)
+        self._bands, self._ground_row0 = self._plan_bands()
+        h, w = cam.height_px, cam.width_px
+        bg = np.empty((h, w, 3), np.uint8)
+        rows = np.linspace(0.0, 1.0, h)[:, None]
+        top, bot = np.array(WALL_TOP_BGR, float), np.array(WALL_BOTTOM_BGR, float)
+        bg[:] = (top * (1 - rows) + bot * rows)[:, None, :].astype(np.uint8)
+        horizon = int(math.floor(cam.horizon_row_px))
+        bg[max(0, horizon):] = FLOOR_BGR
+        self._background = bg
+        self._light_tex: dict[str, np.ndarray] = {}
+
+    @property
+    def ground_texture(self) -> np.ndarray:
+        """The full-resolution ground texture (read-only use)."""
+        return self._levels[0]
+
+    def _plan_bands(self) -> tuple[list[_Band], int]:
+        cam = self.camera
+        f = cam.fx_px
+        cy = cam.height_px / 2.0
+        p = math.radians(cam.pitch_deg)
+        h = cam.height_m
+        row0 = None
+        levels = []
+        for v in range(cam.height_px):
+            alpha = p + math.atan((v + 0.5 - cy) / f)  # depression of the row's ray
+            if alpha <= 0.0 or h / math.tan(alpha) > FAR_GROUND_M:
+                levels.append(-1)
+                continue
+            if row0 is None:
+                row0 = v
+            d = h / math.tan(alpha)
+            z = d * math.cos(p) + h * math.sin(p)
+            lateral = z / f
+            along = h / math.sin(alpha) ** 2 * f / (f * f + (v + 0.5 - cy) ** 2)
+            texels = math.sqrt(lateral * along) * self.px_per_m
+            lvl = 0 if texels <= 1.0 else int(math.floor(math.log2(texels)))
+            levels.append(min(lvl, len(self._levels) - 1))
+        bands: list[_Band] = []
+        for v, lvl in enumerate(levels):
+            if lvl < 0:
+                continue
+            if bands and bands[-1].level == lvl and bands[-1].row1 == v:
+                bands[-1] = _Band(bands[-1].row0, v + 1, lvl)
+            else:
+                bands.append(_Band(v, v + 1, lvl))
+        return bands, (row0 if row0 is not None else cam.height_px)
+
+    # -- frame -------------------------------------------------------------------------
+    def render(self, pose: Pose2D, t_s: float, disturbances: Disturbances | None = None,
+               rng: np.random.Generator | None = None) -> np.ndarray:
+        """The BGR uint8 image seen from robot ``pose`` at time ``t_s`` (lights change)."""
+        cam = self.camera
+        out = self._background.copy()
+        h_img = cam.ground_homography(pose)
+        img_to_tex = self._tex @ np.linalg.inv(h_img)
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        for band in self._bands:
+            scale = 0.5 ** band.level
+            m = np.diag([scale, scale, 1.0]) @ img_to_tex
+            m = m @ np.array([[1.0, 0.0, 0.0], [0.0, 1.0, band.row0], [0.0, 0.0, 1.0]])
+            dst = out[band.row0:band.row1]
+            cv2.warpPerspective(self._levels[band.level], m, (cam.width_px, band.row1 - band.row0),
+                                dst=dst, flags=flags, borderMode=cv2.BORDER_CONSTANT,
+                                borderValue=FLOOR_BGR)
+        d = disturbances
+        if d is not None and d.shadows:
+            self._draw_shadows(out, pose, d.shadows)
+        self._draw_objects(out, pose, t_s)
+        if d is not None and not d.is_plain():
+            out = _apply_disturbances(out, d, rng)
+        return out
+
+    def _draw_shadows(self, out: np.ndarray, pose: Pose2D, shadows: tuple[Shadow, ...]) -> None:
+        cam = self.camera
+        for sh in shadows:
+            pts = np.array(sh.polygon_m, float).reshape(-1, 2)
+            pc = cam.world_to_camera(pose, np.column_stack([pts, np.zeros(len(pts))]))
+            pc = clip_polygon_near(pc, NEAR_M)
+            if len(pc) < 3:
+                continue
+            uv = camera_to_pixels(cam, pc)
+            uv = np.clip(uv, -4 * cam.width_px, 5 * cam.width_px)
+            keep = np.full(out.shape, 255, np.uint8)  # 255 = full light, per channel
+            level = int(round(255 * (1.0 - float(sh.darkness))))
+            cv2.fillPoly(keep, [np.round(uv * 16).astype(np.int32)], (level,) * 3, cv2.LINE_AA,
+                         shift=4)
+            cv2.multiply(out, keep, dst=out, scale=1.0 / 255.0)
+
+    def _draw_objects(self, out: np.ndarray, pose: Pose2D, t_s: float) -> None:
+        cam = self.camera
+        c = cam.position_world(pose)
+        items = []
+        for obj in self.world.objects:
+            if isinstance(obj, (Sign, TrafficLight)):
+                base = self.world.upright_pose(obj)
+                dist = math.hypot(base.x_m - c[0], base.y_m - c[1])
+                items.append((dist, obj, base))
+        items.sort(key=lambda it: -it[0])
+        for _, obj, base in items:
+            for quad, kind in upright_quads(obj, base):
+                uv, z = cam.project_points(pose, quad)
+                if np.any(z < NEAR_M):
+                    continue
+                if kind == "pole":
+                    if _offscreen(uv, cam):
+                        continue
+                    textures.draw_pole(out, uv)
+                    continue
+                front = faces_camera(base, c)
+                if kind == "sign":
+                    tex = self._sign_bgra(obj.class_name, uv, front)
+                else:
+                    tex = self._light_bgra(obj.state_at(t_s) if front else "back")
+                _composite_quad(out, tex, uv)
+
+    def _sign_bgra(self, class_name: str, uv: np.ndarray, front: bool) -> np.ndarray:
+        span = float(np.max(uv.max(axis=0) - uv.min(axis=0)))
+        size = 32
+        while size < span and size < 256:
+            size *= 2
+        key = f"{class_name}:{size}:{front}"
+        tex = self._light_tex.get(key)
+        if tex is None:
+            img = textures.sign_texture(class_name, size)
+            alpha = textures.sign_alpha(class_name, size)
+            if not front:
+                img = np.empty_like(img)
+                img[:] = textures.SIGN_BACK_BGR
+            tex = np.dstack([img, alpha])
+            self._light_tex[key] = tex
+        return tex
+
+    def _light_bgra(self, state: str) -> np.ndarray:
+        key = f"light:{state}"
+        tex = self._light_tex.get(key)
+        if tex is None:
+            if state == "back":
+                img, alpha = textures.traffic_light_texture("red", 32, 64)
+                img = np.full_like(img, textures.HOUSING_BGR)
+            else:
+                img, alpha = textures.traffic_light_texture(state, 32, 64)
+            tex = np.dstack([img, alpha])
+            self._light_tex[key] = tex
+        return tex
+
+
+def upright_quads(obj: Sign | TrafficLight, base: Pose2D) -> list[tuple[np.ndarray, str]]:
+    """World corner quads (4x3: top-left, top-right, bottom-right, bottom-left as seen by an
+    oncoming robot) of an upright object: its pole and then its face ("sign" or "light")."""
+    tx, ty = math.cos(base.yaw_rad), math.sin(base.yaw_rad)
+    nx, ny = -ty, tx  # left of the travel direction: the left edge as the robot sees it
+    if isinstance(obj, Sign):
+        face_w, face_h, bottom, kind = obj.size_m, obj.size_m, obj.pole_height_m, "sign"
+    else:
+        face_w, face_h, bottom, kind = obj.housing_w_m, obj.housing_h_m, obj.pole_height_m, "light"
+
+    def quad(half_w: float, z0: float, z1: float) -> np.ndarray:
+        lx, ly = base.x_m + nx * half_w, base.y_m + ny * half_w
+        rx, ry = base.x_m - nx * half_w, base.y_m - ny * half_w
+        return np.array([[lx, ly, z1], [rx, ry, z1], [rx, ry, z0], [lx, ly, z0]])
+
+    return [(quad(POLE_WIDTH_M / 2, 0.0, bottom + face_h / 2), "pole"),
+            (quad(face_w / 2, bottom, bottom + face_h), kind)]
+
+
+def faces_camera(base: Pose2D, cam_xyz: np.ndarray) -> bool:
+    """True when the camera is on the approach side of the object (it sees the face)."""
+    return ((cam_xyz[0] - base.x_m) * math.cos(base.yaw_rad)
+            + (cam_xyz[1] - base.y_m) * math.sin(base.yaw_rad)) < 0.0
+
+
+def _offscreen(uv: np.ndarray, cam: CameraSpec) -> bool:
+    return bool(uv[:, 0].max() < 0 or uv[:, 0].min() > cam.width_px
+                or uv[:, 1].max() < 0 or uv[:, 1].min() > cam.height_px)
+
+
+def _composite_quad(out: np.ndarray, tex_bgra: np.ndarray, uv: np.ndarray) -> None:
+    h, w = out.shape[:2]
+    x0 = max(0, int(math.floor(uv[:, 0].min())))
+    y0 = max(0, int(math.floor(uv[:, 1].min())))
+    x1 = min(w, int(math.ceil(uv[:, 0].max())) + 1)
+    y1 = min(h, int(math.ceil(uv[:, 1].max())) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return
+    th, tw = tex_bgra.shape[:2]
+    src = np.float32([[0, 0], [tw, 0], [tw, th], [0, th]]) - 0.5
+    dst = (uv - np.array([x0, y0])).astype(np.float32)
+    m = cv2.getPerspectiveTransform(src, dst)
+    warped = cv2.warpPerspective(tex_bgra, m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+    a = warped[:, :, 3:4].astype(np.float32) * (1.0 / 255.0)
+    roi = out[y0:y1, x0:x1]
+    roi[:] = (roi.astype(np.float32) * (1.0 - a) + warped[:, :, :3].astype(np.float32) * a
+              + 0.5).astype(np.uint8)
+
+
+def clip_polygon_near(pts_cam: np.ndarray, near_m: float = NEAR_M,
+                      far_m: float | None = None) -> np.ndarray:
+    """Clip a camera-frame polygon (Nx3) to depth >= near (and <= far if given)."""
+    poly = np.asarray(pts_cam, float)
+    planes = [(1.0, near_m)] + ([(-1.0, -far_m)] if far_m is not None else [])
+    for sign, limit in planes:
+        if len(poly) == 0:
+            break
+        res = []
+        n = len(poly)
+        for i in range(n):
+            a, b = poly[i], poly[(i + 1) % n]
+            da, db = sign * a[2] - limit, sign * b[2] - limit
+            if da >= 0:
+                res.append(a)
+            if (da >= 0) != (db >= 0):
+                res.append(a + (b - a) * (da / (da - db)))
+        poly = np.array(res) if res else np.zeros((0, 3))
+    return poly
+
+
+def camera_to_pixels(cam: CameraSpec, pts_cam: np.ndarray) -> np.ndarray:
+    """Project camera-frame points (depth > 0) to pixels."""
+    f = cam.fx_px
+    return np.column_stack([f * pts_cam[:, 0] / pts_cam[:, 2] + cam.width_px / 2.0,
+                            f * pts_cam[:, 1] / pts_cam[:, 2] + cam.height_px / 2.0])
+
+
+def _apply_disturbances(img: np.ndarray, d: Disturbances,
+                        rng: np.random.Generator | None) -> np.ndarray:
+    out = img
+    mult = np.array(d.color_cast_bgr, np.float32) * float(d.gain)
+    if not np.allclose(mult, 1.0):
+        out = cv2.transform(out, np.diag(mult).astype(np.float32))  # saturates to 0..255
+    if d.blur_sigma_px > 0.0:
+        out = cv2.GaussianBlur(out, (0, 0), d.blur_sigma_px)
+    if d.motion_blur_px > 1:
+        k = np.full((1, int(d.motion_blur_px)), 1.0 / int(d.motion_blur_px), np.float32)
+        out = cv2.filter2D(out, -1, k, borderType=cv2.BORDER_REFLECT)
+    if d.noise_sigma > 0.0:
+        if rng is None:
+            raise ConfigError("Disturbances.noise_sigma > 0 needs a seeded numpy Generator; "
+                              "pass rng=np.random.default_rng(seed) to render().")
+        noise = rng.standard_normal(out.shape, dtype=np.float32)
+        noise *= np.float32(d.noise_sigma)
+        out = cv2.add(out, noise, dtype=cv2.CV_8U)
+    return out

@@ -1,0 +1,147 @@
+import math
+
+import numpy as np
+import pytest
+
+from selfdrive.errors import ConfigError
+from selfdrive.sim.world import (
+    Arc,
+    Crosswalk,
+    Intersection,
+    ParkingSlot,
+    Pose2D,
+    Route,
+    Sign,
+    Straight,
+    TrafficLight,
+    World,
+    default_full_mission_spec,
+)
+
+ROUTES = {
+    "straight": Route([Straight(2.0)], Pose2D(1.0, -1.0, 0.3)),
+    "left arc": Route([Arc(0.5, 120)], Pose2D(0.0, 0.0, 0.0)),
+    "right arc": Route([Arc(0.7, -90)], Pose2D(0.5, 0.5, 1.0)),
+    "chain": Route([Straight(0.5), Arc(0.4, 90), Straight(0.3), Arc(0.6, -45)]),
+}
+
+
+@pytest.mark.parametrize("name", list(ROUTES))
+@pytest.mark.parametrize("frac", [0.05, 0.3, 0.5, 0.77, 0.95])
+@pytest.mark.parametrize("lateral_m", [-0.15, 0.0, 0.12])
+def test_project_recovers_the_route_coordinates_of_a_point(name, frac, lateral_m):
+    route = ROUTES[name]
+    s = frac * route.length_m
+    x, y = route.to_world(np.array([s]), np.array([lateral_m]))
+    s2, lat2, heading = route.project(float(x[0]), float(y[0]))
+    assert s2 == pytest.approx(s, abs=1e-6)
+    assert lat2 == pytest.approx(lateral_m, abs=1e-6)
+    assert heading == pytest.approx(route.pose_at(s).yaw_rad, abs=1e-9)
+
+
+def test_pose_at_follows_a_quarter_circle_exactly():
+    route = Route([Arc(0.5, 90)])
+    end = route.pose_at(route.length_m)
+    assert (end.x_m, end.y_m, end.yaw_rad) == pytest.approx((0.5, 0.5, math.pi / 2))
+    mid = route.pose_at(route.length_m / 2)
+    assert math.hypot(mid.x_m, mid.y_m - 0.5) == pytest.approx(0.5)
+
+
+def test_right_arc_turns_clockwise_with_negative_curvature():
+    route = Route([Arc(0.4, -90)])
+    end = route.end_pose()
+    assert (end.x_m, end.y_m, end.yaw_rad) == pytest.approx((0.4, -0.4, -math.pi / 2))
+    assert route.curvature_at(0.1) == pytest.approx(-2.5)
+
+
+def test_project_hint_keeps_the_match_on_the_nearby_part_of_a_hairpin():
+    # two parallel legs 0.3 m apart: a point nearer the second leg still projects on the
+    # first when the hint says the robot is there
+    route = Route([Straight(1.0), Arc(0.15, 180), Straight(1.0)])
+    s_free, _, _ = route.project(0.5, 0.2)
+    s_hint, lat, _ = route.project(0.5, 0.2, hint_s_m=0.5)
+    assert s_free > 1.0
+    assert s_hint == pytest.approx(0.5) and lat == pytest.approx(0.2)
+
+
+def test_closed_route_wraps_arc_length():
+    route = Route([Arc(1.0, 360)], closed=True)
+    a, b = route.pose_at(0.25), route.pose_at(0.25 + route.length_m)
+    assert (a.x_m, a.y_m) == pytest.approx((b.x_m, b.y_m))
+
+
+def test_sample_includes_segment_ends_and_respects_the_step():
+    route = ROUTES["chain"]
+    s, x, y, _ = route.sample(0.05)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(route.length_m)
+    assert np.max(np.diff(s)) <= 0.05 + 1e-12
+    assert np.max(np.hypot(np.diff(x), np.diff(y))) <= 0.05 + 1e-9
+
+
+@pytest.mark.parametrize("t_s, state", [(0.0, "red"), (5.9, "red"), (6.0, "green"),
+                                        (11.9, "green"), (12.0, "red"), (-0.5, "green")])
+def test_light_cycles_red_then_green(t_s, state):
+    assert TrafficLight(red_s=6.0, green_s=6.0).state_at(t_s) == state
+
+
+def test_light_phase_shifts_the_cycle():
+    assert TrafficLight(red_s=2.0, green_s=3.0, phase_s=2.5).state_at(0.0) == "green"
+
+
+def test_default_mission_is_a_closed_loop_with_every_element_in_driving_order():
+    world = World.from_spec(default_full_mission_spec())
+    assert world.route.closed
+    assert max(world.mat_size_m) <= 4.1
+    signs = {o.class_name: o.s_m for o in world.objects_of(Sign)}
+    cw = world.objects_of(Crosswalk)[0]
+    light = world.objects_of(TrafficLight)[0]
+    inter = world.objects_of(Intersection)[0]
+    slot = world.objects_of(ParkingSlot)[0]
+    assert signs["go"] < cw.stop_line_s_m < light.s_m < signs["right"] < inter.s_m
+    assert inter.s_m < slot.s_m < signs["park"]
+    assert world.mission_end_s_m == pytest.approx(slot.s_m)
+    radii = [seg.radius_m for seg in world.route.segments if isinstance(seg, Arc)]
+    angles = [seg.angle_deg for seg in world.route.segments if isinstance(seg, Arc)]
+    assert min(radii) == pytest.approx(0.4) and any(a < 0 for a in angles)
+    start, end = world.intersection_turn(inter)
+    assert world.route.curvature_at((start + end) / 2) < 0
+
+
+def test_intersection_adds_a_straight_painted_branch():
+    world = World.from_spec(default_full_mission_spec())
+    inter = world.objects_of(Intersection)[0]
+    paths = world.painted_paths()
+    assert len(paths) == 2
+    branch_start = paths[1].pose_at(0.0)
+    assert branch_start == world.route.pose_at(inter.s_m)
+    assert paths[1].curvature_at(0.1) == 0.0
+
+
+BASE = {"route": [{"straight": 1.0}, {"arc": {"radius_m": 0.5, "angle_deg": -90}}]}
+
+
+@pytest.mark.parametrize("patch, key", [
+    ({"route": []}, "route"),
+    ({"route": [{"straight": -1}]}, "route[0].straight"),
+    ({"route": [{"arc": {"radius_m": 0.5}}]}, "route[0].arc.angle_deg"),
+    ({"route": [{"spiral": 1}]}, "route[0].spiral"),
+    ({"lane_width_m": "wide"}, "lane_width_m"),
+    ({"closed": True}, "closed"),
+    ({"colour": "red"}, "colour"),
+    ({"objects": [{"type": "sign", "class_name": "stop", "s_m": 0.5}]}, "objects[0].class_name"),
+    ({"objects": [{"type": "sign", "class_name": "go"}]}, "objects[0].s_m"),
+    ({"objects": [{"type": "sign", "class_name": "go", "s_m": 9.0}]}, "objects[0].s_m"),
+    ({"objects": [{"type": "tree", "s_m": 0.5}]}, "objects[0].type"),
+    ({"objects": [{"type": "crosswalk", "s_m": 0.5, "width": 1}]}, "objects[0].width"),
+    ({"objects": [{"type": "intersection", "s_m": 0.5}]}, "objects[0].s_m"),
+    ({"mat": {"size_m": [4.0]}}, "mat.size_m"),
+])
+def test_bad_specs_raise_config_error_naming_the_key(patch, key):
+    spec = {**BASE, **patch}
+    with pytest.raises(ConfigError, match=f"'{key.replace('[', '.').replace(']', '.')}'"):
+        World.from_spec(spec)
+
+
+def test_intersection_snaps_to_the_start_of_the_right_arc():
+    world = World.from_spec({**BASE, "objects": [{"type": "intersection", "s_m": 1.004}]})
+    assert world.objects_of(Intersection)[0].s_m == pytest.approx(1.0)
