@@ -11,6 +11,7 @@ A Hiwonder ``lab_config.yaml`` is accepted as the colour thresholds: either name
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import types
@@ -95,13 +96,39 @@ class LaneConfig:
 
 
 @dataclass(frozen=True, slots=True)
-class SteeringConfig:
-    """Lane control: PID on the line position, curve rule and speeds.
+class CameraConfig:
+    """Where the camera sits on the robot and how it sees (for the geometric lane law).
 
-    The error is measured in frame widths, so ``kp`` of 6.4 rad/s per frame width is the
-    original's 0.01 rad/s per pixel at 640 px.
+    Defaults are the simulated JetAuto's; measure yours as docs/calibration.md explains.
     """
 
+    hfov_deg: float = field(default=66.0, metadata=_rng(1.0, 179.0))
+    height_m: float = field(default=0.25, metadata=_rng(0.0, 5.0, lo_open=True))
+    pitch_deg: float = field(default=24.7, metadata=_rng(0.0, 89.0, lo_open=True))
+    forward_m: float = field(default=0.10, metadata=_rng(-2.0, 2.0))
+    lateral_m: float = field(default=0.0, metadata=_rng(-2.0, 2.0))
+
+
+@dataclass(frozen=True, slots=True)
+class SteeringConfig:
+    """Lane control and speeds.
+
+    ``law: original`` is the JetAuto program's: a PID on the line's pixel position (error in
+    frame widths, so ``kp`` 6.4 is its 0.01 rad/s per pixel at 640 px) and a fixed turn rate
+    when the line sweeps right. ``law: geometric`` puts the strip centres on the ground with
+    the camera model, fits the line's circle, and steers the path ``line_offset_m`` to its
+    right with curvature feed-forward plus a PID on the look-ahead lateral error.
+    """
+
+    law: str = "geometric"
+    #: Geometric law: the robot's path runs this far to the right of the line.
+    line_offset_m: float = field(default=0.20, metadata=_rng(-2.0, 2.0))
+    #: Geometric law: PID on (lateral error + lookahead * heading error), rad/s per metre.
+    lateral_kp: float = field(default=15.0, metadata=_rng(0.0, None))
+    lateral_ki: float = field(default=0.0, metadata=_rng(0.0, None))
+    lateral_kd: float = field(default=0.0, metadata=_rng(0.0, None))
+    heading_lookahead_m: float = field(default=0.18, metadata=_rng(0.0, 5.0))
+    curvature_feedforward: float = field(default=1.0, metadata=_rng(0.0, 2.0))
     #: Which lane measurement the PID acts on: ``max_x`` (the original) or ``centroid``.
     measure: str = "max_x"
     kp: float = field(default=6.4, metadata=_rng(0.0, None))
@@ -123,6 +150,8 @@ class SteeringConfig:
     line_lost_s: float = field(default=0.5, metadata=_rng(0.0, None))
 
     def __post_init__(self) -> None:
+        if self.law not in ("original", "geometric"):
+            raise ValueError(f"law must be 'original' or 'geometric', got {self.law!r}")
         if self.measure not in ("max_x", "centroid"):
             raise ValueError(f"measure must be 'max_x' or 'centroid', got {self.measure!r}")
         if self.slow_speed_mps > self.cruise_speed_mps:
@@ -168,6 +197,8 @@ class SignsConfig:
     right_min_turn_deg: float = field(default=45.0, metadata=_rng(0.0, 360.0))
     #: ... and the line is back left of curve_x for this long (6 frames at 30 Hz).
     right_end_s: float = field(default=0.2, metadata=_rng(0.0, None))
+    #: After a right turn, the sign cannot arm another for this long.
+    right_cooldown_s: float = field(default=2.0, metadata=_rng(0.0, None))
     #: The turn gives up (back to lane keeping) after this long.
     right_timeout_s: float = field(default=8.0, metadata=_rng(0.0, None, lo_open=True))
     #: Crosswalk: the nearest box centre inside this band of rows (440..460 of 480) ...
@@ -249,6 +280,7 @@ class Config:
     """Everything selfdrive needs to drive."""
 
     lane: LaneConfig = field(default_factory=LaneConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
     steering: SteeringConfig = field(default_factory=SteeringConfig)
     signs: SignsConfig = field(default_factory=SignsConfig)
     park: ParkConfig = field(default_factory=ParkConfig)
@@ -281,13 +313,15 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
                 errors.append(str(err))
         raise ValueError(errors[0] if errors else f"expected {tp}")
     if dataclasses.is_dataclass(tp):
+        if value is None:
+            value = {}  # a section whose keys are all commented out
         if isinstance(value, (list, tuple)) and tp is StripSpec:
             if len(value) != 5:
                 raise ValueError("expected [y0, y1, x0, x1, weight]")
             value = dict(zip(("y0", "y1", "x0", "x1", "weight"), value))
         if not isinstance(value, dict):
             raise ValueError(f"expected a mapping, got {type(value).__name__}")
-        return _build(tp, value, key)
+        return build_dataclass(tp, value, key)
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, (list, tuple)):
@@ -318,7 +352,9 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     raise ValueError(f"unsupported type {_type_name(tp)}")
 
 
-def _build(cls: type, data: dict, prefix: str) -> Any:
+def build_dataclass(cls: type, data: dict, prefix: str = "") -> Any:
+    """Build frozen dataclass ``cls`` from a mapping, rejecting unknown keys, wrong types and
+    out-of-range values with a ConfigError naming the key (``prefix`` is the key path so far)."""
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
@@ -356,7 +392,7 @@ def config_from_dict(data: dict | None, source: str = "<config>") -> Config:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping, got {type(data).__name__}")
     try:
-        cfg = _build(Config, data, "")
+        cfg = build_dataclass(Config, data, "")
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from None
     if cfg.lane.lab_config:
@@ -447,7 +483,7 @@ def dump_lab_config(
     existing: dict | None = None,
 ) -> str:
     """A Hiwonder-compatible lab_config.yaml text with this colour's thresholds set."""
-    data = existing if existing is not None else {"lab": {}}
+    data = copy.deepcopy(existing) if existing is not None else {"lab": {}}
     data.setdefault("lab", {}).setdefault(section, {})[color] = {
         "min": [int(v) for v in lab_min],
         "max": [int(v) for v in lab_max],

@@ -16,6 +16,7 @@ from selfdrive.control import maneuver
 from selfdrive.control.kinematics import limit_twist
 from selfdrive.control.pid import PidGains, PidOutput, PidState, pid_step
 from selfdrive.control.signs import Debounce, Mode, SignCues, Transition, cues_from_detections
+from selfdrive.errors import ConfigError
 from selfdrive.types import STOP, Detection, LaneObservation, Twist
 
 
@@ -47,6 +48,8 @@ class DriveState:
     right_done_s: float | None = None
     plan: maneuver.PlanState | None = None
     held_from: Mode | None = None
+    #: The mode a red stop returns to (slow at a crosswalk; lane with red_anywhere).
+    red_from: Mode = Mode.SLOW
     parked_once: bool = False
 
 
@@ -90,7 +93,10 @@ class Driver:
             stale_s=st.stale_s,
         )
         # fail at construction, not in the middle of a run, if the plan cannot work
-        self.park_plan = maneuver.park_plan(self.cfg.park, self.cfg.chassis.kind)
+        try:
+            self.park_plan = maneuver.park_plan(self.cfg.park, self.cfg.chassis.kind)
+        except ValueError as err:
+            raise ConfigError(f"park: {err}") from None
 
     def initial_state(self, t_s: float = 0.0) -> DriveState:
         return DriveState(mode=Mode.LANE, mode_since_s=t_s)
@@ -169,8 +175,10 @@ class Driver:
                 state = dataclasses.replace(state, plan=maneuver.start(self.park_plan, t_s))
                 go(Mode.PARKING, "park sign passing the right edge")
             elif sc.red_anywhere and red_on and not green_on:
+                state = dataclasses.replace(state, red_from=mode)
                 go(Mode.RED_STOP, "red light")
             elif mode is Mode.SLOW and red_on and not green_on:
+                state = dataclasses.replace(state, red_from=Mode.SLOW)
                 go(Mode.RED_STOP, "red light at the crosswalk")
             elif (
                 mode is Mode.LANE
@@ -184,7 +192,7 @@ class Driver:
                 if state.slow_travelled_m >= sc.crosswalk_distance_m:
                     go(Mode.LANE, f"crosswalk passed ({state.slow_travelled_m:.2f} m)")
 
-            cooled = state.right_done_s is None or t_s - state.right_done_s > 2.0
+            cooled = state.right_done_s is None or t_s - state.right_done_s > sc.right_cooldown_s
             if (
                 state.mode in (Mode.LANE, Mode.SLOW)
                 and not state.right_pending
@@ -201,16 +209,17 @@ class Driver:
                     go(Mode.TURN_RIGHT, "right-turn sign")
         elif mode is Mode.RED_STOP:
             if green_on:
-                go(Mode.SLOW, "green light")
+                go(state.red_from, "green light")
             elif state.red.unseen_for_s(t_s) >= sc.red_lost_s:
-                go(Mode.SLOW, f"red light unseen for {sc.red_lost_s:g} s")
+                go(state.red_from, f"red light unseen for {sc.red_lost_s:g} s")
         elif mode is Mode.TURN_RIGHT:
             state = dataclasses.replace(state, turned_rad=state.turned_rad + turned)
             curve_px = cfg.steering.curve_x_frac * w
             back = lane.found and lane.max_x_px <= curve_px
-            state = dataclasses.replace(state, line_back=state.line_back.update(back, t_s, 0.0))
-            if state.turned_rad >= math.radians(sc.right_min_turn_deg) and state.line_back.active(
-                t_s, sc.right_end_s, 0.0
+            line_back = state.line_back.update(True, t_s, math.inf) if back else Debounce()
+            state = dataclasses.replace(state, line_back=line_back)
+            if state.turned_rad >= math.radians(sc.right_min_turn_deg) and line_back.active(
+                t_s, sc.right_end_s, math.inf
             ):
                 state = dataclasses.replace(state, right_done_s=t_s, pid=PidState())
                 go(Mode.LANE, f"lane re-acquired after {math.degrees(state.turned_rad):.0f} deg")

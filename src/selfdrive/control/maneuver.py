@@ -27,8 +27,10 @@ class Segment:
     def __post_init__(self) -> None:
         if (self.duration_s is None) == (self.distance_m is None):
             raise ValueError(f"segment '{self.label}' needs exactly one of duration_s, distance_m")
-        if self.distance_m is not None and self.speed_mps == 0.0 and self.twist.wz_radps == 0.0:
-            raise ValueError(f"segment '{self.label}' covers a distance but has no speed")
+        if self.distance_m is not None and self.speed_mps == 0.0:
+            raise ValueError(f"segment '{self.label}' covers a distance but has no linear speed")
+        if (self.duration_s or 0.0) < 0.0 or (self.distance_m or 0.0) < 0.0:
+            raise ValueError(f"segment '{self.label}' has a negative duration or distance")
 
     @property
     def speed_mps(self) -> float:

@@ -67,8 +67,9 @@ class Debounce:
             if self.since_s is None or self.last_s is None or t_s - self.last_s > clear_s:
                 return Debounce(t_s, t_s)
             return Debounce(self.since_s, t_s)
-        if self.last_s is not None and t_s - self.last_s > clear_s:
-            return Debounce()
+        if self.since_s is not None and self.last_s is not None and t_s - self.last_s > clear_s:
+            # the streak is over, but when it was last seen is still known (for "unseen for")
+            return Debounce(None, self.last_s)
         return self
 
     def active(self, t_s: float, confirm_s: float, clear_s: float) -> bool:
