@@ -70,7 +70,7 @@ class Run:
     """Drives one Driver at 30 Hz and records every step."""
 
     def __init__(self, cfg: Config | None = None) -> None:
-        self.driver = Driver(cfg if cfg is not None else Config())
+        self.driver = Driver(cfg if cfg is not None else ORIGINAL)
         self.state: DriveState = self.driver.initial_state(0.0)
         self.i = 0
         self.steps: list[Step] = []
@@ -118,7 +118,13 @@ class Run:
         return next(s for s in self.steps[since:] if s.mode is mode)
 
 
+#: These tests pin the original JetAuto lane law; the geometric law has its own tests.
+ORIGINAL = config_from_dict({"steering": {"law": "original"}})
+
+
 def cfg_with(**sections: dict) -> Config:
+    sections = dict(sections)
+    sections["steering"] = {"law": "original", **sections.get("steering", {})}
     return config_from_dict(sections)
 
 
@@ -750,7 +756,7 @@ def test_a_320x240_camera_drives_with_the_same_config():
 
 
 def test_state_is_immutable_and_steps_do_not_modify_it():
-    driver = Driver()
+    driver = Driver(ORIGINAL)
     state = driver.initial_state(0.0)
     before = dataclasses.replace(state)
     driver.step(state, ON_SETPOINT, (CROSSWALK,), 0.0)

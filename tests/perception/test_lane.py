@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from selfdrive.config import Config, LaneConfig, StripSpec
+from selfdrive.config import SteeringConfig, Config, LaneConfig, StripSpec
 from selfdrive.control.driver import Driver
 from selfdrive.perception.lane import (
     largest_blob_center,
@@ -167,7 +167,7 @@ def test_angle_is_positive_for_a_line_left_of_the_image_centre(x_px, angle_deg):
     ],
 )
 def test_yellow_line_right_of_the_setpoint_steers_right_and_left_of_it_steers_left(x0_px, expect):
-    driver = Driver(Config())
+    driver = Driver(Config(steering=SteeringConfig(law="original")))
     lane = observe_lane(vertical_line(x0_px, 10), CFG)
     _, cmd, _ = driver.step(driver.initial_state(0.0), lane, (), 0.0)
     assert cmd.vx_mps == pytest.approx(0.15)
