@@ -20,7 +20,7 @@ def _world(objects):
 @pytest.fixture(scope="module")
 def sign_world():
     return _world([{"type": "sign", "class_name": "go", "s_m": 1.3, "offset_m": -0.3,
-                    "size_m": 0.11, "pole_height_m": 0.16}])
+                    "size_m": 0.11, "pole_height_m": 0.06}])
 
 
 def _blue_mask(img):
@@ -39,7 +39,7 @@ def test_oracle_box_is_the_pinhole_projection_of_the_sign_face(sign_world):
         depth = ahead * math.cos(p) + dz * math.sin(p)
         return (320 + f * right_m / depth, 240 + f * (dz * math.cos(p) - ahead * math.sin(p)) / depth)
 
-    corners = [pix(r, z) for r in (0.3 - 0.055, 0.3 + 0.055) for z in (0.16, 0.27)]
+    corners = [pix(r, z) for r in (0.3 - 0.055, 0.3 + 0.055) for z in (0.06, 0.17)]
     xs, ys = zip(*corners, strict=True)
     assert det.box_px == pytest.approx((min(xs), min(ys), max(xs), max(ys)), abs=1e-6)
 
@@ -51,9 +51,10 @@ def test_rendered_sign_pixels_fall_inside_the_oracle_box(sign_world):
     assert len(xs) > 500
     x1, y1, x2, y2 = det.box_px
     assert xs.min() >= x1 - 1 and xs.max() <= x2 + 1 and ys.min() >= y1 - 1 and ys.max() <= y2 + 1
-    # and the box is tight around the disc
-    # (the blue field is 0.88 of the face; a white rim surrounds it)
-    assert (xs.max() - xs.min()) > 0.8 * (x2 - x1) and (ys.max() - ys.min()) > 0.8 * (y2 - y1)
+    # and the box is tight around the disc: the blue field is 0.88 of the face (a white rim
+    # surrounds it), and the pitched camera shears the face so that its box is ~15 % wider
+    # than the face at mid-height (top and bottom edges lie at different depths)
+    assert (xs.max() - xs.min()) > 0.72 * (x2 - x1) and (ys.max() - ys.min()) > 0.8 * (y2 - y1)
 
 
 @pytest.mark.parametrize("pose, expected", [
@@ -82,7 +83,7 @@ def test_oracle_names_the_light_by_its_state_and_the_render_lights_that_lamp(t_s
 
 
 def test_crosswalk_box_is_clipped_to_the_image():
-    world = _world([{"type": "crosswalk", "s_m": 0.7, "length_m": 0.25}])  # starts below row 480
+    world = _world([{"type": "crosswalk", "s_m": 0.55, "length_m": 0.25}])  # starts below row 480
     (det,) = OracleDetector(world, CAM).detect(ROBOT, 0.0)
     x1, y1, x2, y2 = det.box_px
     assert det.class_name == "crosswalk"
@@ -169,3 +170,52 @@ def test_original_park_manoeuvre_from_the_sign_trigger_ends_inside_the_default_s
     res = metrics.park_result(tr, world, slot)
     assert res.inside
     assert abs(res.longitudinal_error_m) < 0.05 and abs(res.lateral_error_m) < 0.06
+
+
+@pytest.mark.parametrize("lateral_m", [-0.02, 0.0, 0.02])
+def test_park_sign_box_centre_passes_the_original_trigger_as_the_robot_passes_it(lateral_m):
+    # the original parks when the box centre has x > 600 px and y > 150 px
+    world = _world([{"type": "sign", "class_name": "park", "s_m": 2.0, "offset_m": -0.3}])
+    oracle = OracleDetector(world, CAM)
+    hits = []
+    for s in np.arange(0.5, 2.0, 0.01):
+        for d in oracle.detect(Pose2D(float(s), lateral_m, 0.0), 0.0):
+            if d.center_px[0] > 600 and d.center_px[1] > 150:
+                hits.append(2.0 - s)
+    assert hits
+    assert 0.5 < max(hits) < 0.65  # first seen so 0.5-0.65 m ahead of the robot centre
+
+
+def _first_s(world, oracle, s0, s1, hit):
+    for s in np.arange(s0, s1, 0.002):
+        if any(hit(d) for d in oracle.detect(world.route.pose_at(float(s)), 0.0)):
+            return float(s)
+    return None
+
+
+def test_default_mission_triggers_fire_at_the_documented_places():
+    from selfdrive.sim.world import Intersection
+
+    world = World.from_spec(default_full_mission_spec())
+    oracle = OracleDetector(world, CAM)
+    loop = world.route.length_m
+    arm = _first_s(world, oracle, 0.0, loop,
+                   lambda d: d.class_name == "right" and d.area_px2 > 1500)
+    park = _first_s(world, oracle, 0.0, loop, lambda d: d.class_name == "park"
+                    and d.center_px[0] > 600 and d.center_px[1] > 150)
+    cw = _first_s(world, oracle, 0.0, loop,
+                  lambda d: d.class_name == "crosswalk" and 440 < d.center_px[1] < 460)
+    turn_s = world.objects_of(Intersection)[0].s_m
+    assert arm == pytest.approx(2.882, abs=0.004)  # on the R0.5 curve
+    assert turn_s - arm == pytest.approx(1.353, abs=0.005)
+    assert park == pytest.approx(world.mission_end_s_m - 0.25, abs=0.003)
+    assert cw == pytest.approx(1.278, abs=0.004)
+
+
+@pytest.mark.parametrize("robot_s", [1.25, 1.30, 1.35, 1.40])
+def test_default_light_is_fully_in_view_of_a_robot_waiting_at_the_stop_line(robot_s):
+    world = World.from_spec(default_full_mission_spec())
+    dets = OracleDetector(world, CAM).detect(world.route.pose_at(robot_s), 1.0)
+    (light,) = [d for d in dets if d.class_name == "red"]
+    x1, y1, x2, y2 = light.box_px
+    assert 0 < x1 and x2 < 640 and 0 < y1 and y2 < 480

@@ -91,7 +91,8 @@ def test_light_phase_shifts_the_cycle():
 def test_default_mission_is_a_closed_loop_with_every_element_in_driving_order():
     world = World.from_spec(default_full_mission_spec())
     assert world.route.closed
-    assert max(world.mat_size_m) <= 4.1
+    assert world.route.length_m == pytest.approx(10.975, abs=1e-3)
+    assert world.mat_size_m == pytest.approx((4.733, 3.350), abs=1e-3)
     signs = {o.class_name: o.s_m for o in world.objects_of(Sign)}
     cw = world.objects_of(Crosswalk)[0]
     light = world.objects_of(TrafficLight)[0]
@@ -100,11 +101,35 @@ def test_default_mission_is_a_closed_loop_with_every_element_in_driving_order():
     assert signs["go"] < cw.stop_line_s_m < light.s_m < signs["right"] < inter.s_m
     assert inter.s_m < slot.s_m < signs["park"]
     assert world.mission_end_s_m == pytest.approx(slot.s_m)
-    radii = [seg.radius_m for seg in world.route.segments if isinstance(seg, Arc)]
-    angles = [seg.angle_deg for seg in world.route.segments if isinstance(seg, Arc)]
-    assert min(radii) == pytest.approx(0.4) and any(a < 0 for a in angles)
     start, end = world.intersection_turn(inter)
-    assert world.route.curvature_at((start + end) / 2) < 0
+    assert world.route.curvature_at((start + end) / 2) == pytest.approx(-0.45 / 0.15)
+
+
+def test_default_mission_is_clockwise_with_only_straights_and_right_arcs():
+    world = World.from_spec(default_full_mission_spec())
+    arcs = [seg for seg in world.route.segments if isinstance(seg, Arc)]
+    assert all(seg.angle_deg < 0 for seg in arcs)
+    assert sum(seg.angle_deg for seg in arcs) == pytest.approx(-360.0)
+    assert sorted(seg.radius_m for seg in arcs) == pytest.approx([1 / 3, 0.5, 0.6, 0.8])
+    assert world.route.pose_at(0.0) == Pose2D(0.0, 0.0, 0.0)
+
+
+def test_default_mission_parks_on_the_long_straight_after_at_least_0_8_m_of_it():
+    world = World.from_spec(default_full_mission_spec())
+    slot = world.objects_of(ParkingSlot)[0]
+    trigger_s = slot.s_m - 0.25  # the park starts 0.25 m of forward drive before the slot
+    (s0, s1, k), = [b for b in world.route.piece_bounds() if b[0] <= trigger_s < b[1]]
+    assert k == 0.0 and trigger_s - s0 >= 0.8 and slot.s_m + slot.length_m / 2 < s1
+    assert slot.offset_m == pytest.approx(-0.25)
+
+
+def test_loop_variant_without_objects_is_a_plain_closed_loop():
+    spec = default_full_mission_spec()
+    spec["objects"] = []
+    spec.pop("mission_end_s_m")
+    world = World.from_spec(spec)
+    assert world.route.closed and world.objects == () and world.mission_end_s_m is None
+    assert len(world.painted_paths()) == 1
 
 
 def test_intersection_adds_a_straight_painted_branch():

@@ -4,15 +4,24 @@ Camera axes follow OpenCV: x right, y down, z forward (optical axis). The camera
 ``forward_m`` ahead of and ``lateral_m`` left of the robot centre, ``height_m`` above the
 ground, looking along the robot's heading and pitched down by ``pitch_deg``.
 
-Default calibration (height 0.25 m, 58 deg horizontal field of view, so fx = fy = 577.3 px):
-the pitch is solved so that, with the robot centred in a 0.40 m lane on a straight road, the
-yellow line (0.20 m to the left) crosses the middle of the bottom ROI strip (row 465) at
-x = 80 px, the original controller's set-point. That gives ``pitch_deg = 7.67`` (solved:
-7.666); the line is then 0.45 m ahead of the camera at row 465, the bottom row sees the
-ground 0.43 m ahead of the camera (0.53 m ahead of the robot centre), the horizon is at row
-162, and the strips at rows 390-420 and 330-360 see the ground 0.54-0.61 m and 0.71-0.84 m
-ahead of the camera. A sign face 0.16-0.27 m high, 0.3 m right of the camera, is fully in the
-image from about 0.6 m ahead outwards (its box centre crosses x = 600 px at 0.58 m).
+Default calibration (an Orbbec Astra Pro class RGB camera: 66 deg horizontal field of
+view, so fx = fy = 492.76 px; 0.25 m above the ground, 0.10 m ahead of the robot centre):
+the pitch is solved so that, with the robot centred and aligned in a 0.40 m lane on a
+straight road, the yellow line (0.20 m to the left) crosses the centre row of the far ROI
+strip (row 345 of rows 330-360) at x = 80 px, the original controller's set-point (it acts
+on the largest strip centre x, which on a straight is the far strip's). That gives
+``pitch_deg = 24.52`` (solved: 24.516) and puts the horizon at row 15.
+
+Ground seen (m ahead of the robot centre): bottom row 480: 0.306; near strip rows 450-480:
+0.306-0.328 (centre row 465: 0.317); middle strip 390-420: 0.354-0.383 (405: 0.368); far
+strip 330-360: 0.418-0.459 (345: 0.437). On a straight the line's centre is at x = 80 px on
+row 345, 36 px on row 405 and -7 px on row 465: the near strip sees only the line's right
+edge, a sliver in its top-left corner (blob centre about 14 px).
+
+Signs: a face 0.11 m square with its bottom 0.06 m above the ground, 0.30 m right of the
+camera's track, is entirely in the image from 0.665 m ahead of the robot centre outwards;
+its box area passes 1500 px² at 1.68 m ahead, and its box centre passes x = 600 px (with
+y > 150 px) at about 0.62 m ahead, as it leaves through the right edge.
 """
 
 from __future__ import annotations
@@ -24,8 +33,8 @@ import numpy as np
 
 from selfdrive.sim.world import Pose2D
 
-#: Pitch (deg) that puts a line 0.20 m to the left at x = 80 px on row 465 (see module doc).
-DEFAULT_PITCH_DEG = 7.67
+#: Pitch (deg) that puts a line 0.20 m to the left at x = 80 px on row 345 (see module doc).
+DEFAULT_PITCH_DEG = 24.52
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,7 +43,7 @@ class CameraSpec:
 
     width_px: int = 640
     height_px: int = 480
-    hfov_deg: float = 58.0
+    hfov_deg: float = 66.0
     height_m: float = 0.25
     pitch_deg: float = DEFAULT_PITCH_DEG  # down is positive
     forward_m: float = 0.10
@@ -128,10 +137,10 @@ class CameraSpec:
         return out
 
 
-def solve_pitch_for_line_px(target_x_px: float = 80.0, row_px: float = 465.0,
+def solve_pitch_for_line_px(target_x_px: float = 80.0, row_px: float = 345.0,
                             line_lateral_m: float = 0.20, height_m: float = 0.25,
                             width_px: int = 640, height_px: int = 480,
-                            hfov_deg: float = 58.0) -> float:
+                            hfov_deg: float = 66.0) -> float:
     """Pitch (deg, down positive) at which a straight line ``line_lateral_m`` to the left of
     the camera's ground track appears at ``target_x_px`` on image row ``row_px``."""
     f = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)

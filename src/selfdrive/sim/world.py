@@ -23,7 +23,7 @@ Spec schema accepted by :meth:`World.from_spec` (all lengths in metres, angles i
       "mission_end_s_m": 9.5,          # optional; where the mission ends (e.g. the parking slot)
       "objects": [                     # optional
         {"type": "sign", "class_name": "go|right|park", "s_m": 0.5, "offset_m": -0.3,
-         "size_m": 0.11, "pole_height_m": 0.16},
+         "size_m": 0.11, "pole_height_m": 0.06},
         {"type": "traffic_light", "s_m": 2.0, "offset_m": -0.3,
          "red_s": 6, "green_s": 6, "phase_s": 0},
         {"type": "crosswalk", "s_m": 2.1, "length_m": 0.25, "stop_gap_m": 0.06},
@@ -295,7 +295,7 @@ class Sign:
     s_m: float = 0.0
     offset_m: float = -0.3
     size_m: float = 0.11
-    pole_height_m: float = 0.16
+    pole_height_m: float = 0.06
     pose: Pose2D | None = None
 
 
@@ -313,7 +313,7 @@ class TrafficLight:
     phase_s: float = 0.0
     housing_w_m: float = 0.06
     housing_h_m: float = 0.12
-    pole_height_m: float = 0.12
+    pole_height_m: float = 0.06
     pose: Pose2D | None = None
 
     def state_at(self, t_s: float) -> str:
@@ -578,7 +578,7 @@ def _object(o: Any, path: str, route: Route) -> WorldObject:
                         f"got {cls!r}")
         return Sign(cls, s, _num(o, "offset_m", path, -0.30),
                     _num(o, "size_m", path, 0.11, positive=True),
-                    _num(o, "pole_height_m", path, 0.16, lo=0.0), pose)
+                    _num(o, "pole_height_m", path, 0.06, lo=0.0), pose)
     if kind == "traffic_light":
         red = _num(o, "red_s", path, 6.0, lo=0.0)
         green = _num(o, "green_s", path, 6.0, lo=0.0)
@@ -622,52 +622,65 @@ def _auto_mat(route: Route, objects: tuple[WorldObject, ...]) -> tuple[tuple[flo
 
 
 def default_full_mission_spec() -> dict[str, Any]:
-    """A closed counter-clockwise loop (10.60 m) with every mission element, on a 4.05 x 3.80 m mat.
+    """A closed clockwise loop (10.975 m) of straights and right arcs, on a 4.73 x 3.35 m mat.
 
-    Driving order (s in m): go sign 0.80; stop line 1.34, crosswalk 1.40-1.65, light 1.75
-    (red 6 s / green 6 s); left R0.5 at 1.80; S-bend R0.6 +45/-45; left R0.6; right sign 4.95;
-    intersection 5.27 (right R0.4, branch straight on for 0.85 m); U-turn left R0.45; long
-    straight south with the parking slot centre 8.77 (0.45 x 0.30 m, offset -0.30) and the
-    park sign 9.20; left R0.5 and back to the start. The mission ends at the slot.
+    Every curve turns right, so the yellow line on the robot's left is always the outer edge
+    of the curve and sweeps right in the image, as on the JetAuto mat. Driving order (s in m):
+    go sign 0.50; stop line 1.34, crosswalk 1.40-1.65, light 2.05 (red 6 s / green 6 s;
+    fully in view of a robot waiting at the stop line); right R0.5 at 2.25 (the tightest
+    lane curve); right sign 4.05; intersection 4.2354 (right R1/3, the radius of the
+    original's fixed 0.15 m/s / 0.45 rad/s turn, with the incoming road painted straight on
+    for 0.85 m); long straight 4.7590-7.7590 with the park trigger 5.764, the parking slot
+    centre 6.014 (0.45 x 0.30 m, offset -0.25) and the park sign 6.33; right R0.6, R0.8 and
+    back to the start. The mission ends at the slot. See ``_DEFAULT_OBJECTS`` for how the
+    sign positions were chosen.
     """
     return {
         "lane_width_m": 0.40,
         "line_width_m": 0.028,
         "start": {"x_m": 0.0, "y_m": 0.0, "yaw_deg": 0.0},
         "closed": True,
-        "route": list(_DEFAULT_ROUTE),
+        "route": [dict(seg) for seg in _DEFAULT_ROUTE],
         "objects": [dict(o) for o in _DEFAULT_OBJECTS],
         "mission_end_s_m": _DEFAULT_MISSION_END_S,
     }
 
 
-# Loop, counter-clockwise overall (+360 deg): starts heading east at the origin. The two
-# closing straights are what makes it close exactly.
+#: Radius (m) of the original's fixed intersection turn: 0.15 m/s at 0.45 rad/s.
+INTERSECTION_RADIUS_M: float = 0.15 / 0.45
+
+# Clockwise loop (-360 deg) from the origin heading east. The two short straights are
+# solved so that it closes exactly: x: 2.25 + 0.5 - 1/3 - 3.0 - 0.6 + 0.8 + S5 = 0 and
+# y: -0.5 - 1.2 - 1/3 + 0.6 + S4 + 0.8 = 0.
 _DEFAULT_ROUTE: tuple[dict[str, Any], ...] = (
-    {"straight": 1.8},                                  # go sign, light + crosswalk
-    {"arc": {"radius_m": 0.5, "angle_deg": 90}},        # tight left -> north
-    {"arc": {"radius_m": 0.6, "angle_deg": 45}},        # S-bend: left ...
-    {"arc": {"radius_m": 0.6, "angle_deg": -45}},       # ... then right -> north
-    {"arc": {"radius_m": 0.6, "angle_deg": 90}},        # left -> west
-    {"straight": 0.8},                                  # right sign
-    {"arc": {"radius_m": 0.4, "angle_deg": -90}},       # intersection: right turn -> north
-    {"straight": 0.2},
-    {"arc": {"radius_m": 0.45, "angle_deg": 180}},      # U-turn left -> south
-    {"straight": 2.048528},                             # park sign and slot
-    {"arc": {"radius_m": 0.5, "angle_deg": 90}},        # tight left -> east
-    {"straight": 0.251472},                             # back to the start
+    {"straight": 2.25},                                                 # S1 east: go, crossing, light
+    {"arc": {"radius_m": 0.5, "angle_deg": -90}},                       # A1 -> south
+    {"straight": 1.2},                                                  # S2: right sign
+    {"arc": {"radius_m": INTERSECTION_RADIUS_M, "angle_deg": -90}},     # A2 intersection -> west
+    {"straight": 3.0},                                                  # S3: park sign and slot
+    {"arc": {"radius_m": 0.6, "angle_deg": -90}},                       # A3 -> north
+    {"straight": 0.6 + 1.0 / 30.0},                                     # S4 (0.6333)
+    {"arc": {"radius_m": 0.8, "angle_deg": -90}},                       # A4 -> east
+    {"straight": 0.35 + 1.0 / 30.0},                                    # S5 (0.3833) to the start
 )
 _DEFAULT_OBJECTS: tuple[dict[str, Any], ...] = (
-    {"type": "sign", "class_name": "go", "s_m": 0.80, "offset_m": -0.30},
+    {"type": "sign", "class_name": "go", "s_m": 0.50, "offset_m": -0.30},
     {"type": "crosswalk", "s_m": 1.40, "length_m": 0.25},
-    # beyond the crossing, so a robot waiting before the stop line still sees it
-    {"type": "traffic_light", "s_m": 1.75, "offset_m": -0.30, "red_s": 6.0, "green_s": 6.0,
+    # the crosswalk box centre enters y 440..460 at robot s 1.278 (slow-down from about 1.30);
+    # at 1.25..1.40 the light 2.05 is fully in the image (x 506..627 px), so a robot waiting
+    # before the stop line sees it; nearer than 2.0 it leaves the image when the robot stops
+    {"type": "traffic_light", "s_m": 2.05, "offset_m": -0.30, "red_s": 6.0, "green_s": 6.0,
      "phase_s": 0.0},
-    {"type": "sign", "class_name": "right", "s_m": 4.95, "offset_m": -0.30},
-    {"type": "intersection", "s_m": 5.27, "branch_length_m": 0.85},
-    {"type": "sign", "class_name": "park", "s_m": 9.20, "offset_m": -0.30},
-    # the park sign's box centre crosses x = 600 px when the robot (centred) is at s = 8.52;
-    # 0.25 m forward and 0.25 m right from there is the slot centre's s with lateral -0.25
-    {"type": "parking_slot", "s_m": 8.77, "offset_m": -0.30, "length_m": 0.45, "width_m": 0.30},
+    # 0.185 m before the intersection on the right; a robot centred on the line arms the turn
+    # (box area first > 1500 px², the box cut by the right image edge) at s 2.882, on the
+    # R0.5 curve; 2.83..2.95 with 3 cm and 5 deg of pose error. The intersection arc
+    # starts at 4.2354: 1.353 m (9.0 s at 0.15 m/s) after arming.
+    {"type": "sign", "class_name": "right", "s_m": 4.05, "offset_m": -0.30},
+    {"type": "intersection", "s_m": 4.2354, "branch_length_m": 0.85},
+    # the park sign's (clipped) box centre first has x > 600 px and y > 150 px when the robot
+    # (centred) is at s 5.764, 1.005 m into the straight; 0.25 m forward and 0.25 m right
+    # from there is the slot centre: s 6.014, offset -0.25
+    {"type": "sign", "class_name": "park", "s_m": 6.33, "offset_m": -0.30},
+    {"type": "parking_slot", "s_m": 6.014, "offset_m": -0.25, "length_m": 0.45, "width_m": 0.30},
 )
-_DEFAULT_MISSION_END_S: float = 8.77
+_DEFAULT_MISSION_END_S: float = 6.014
