@@ -155,9 +155,10 @@ def _open_detector(spec: str | None, cfg: Any) -> Any:
 @click.option("--max-frames", type=click.IntRange(min=1), default=None, help="Stop after this many frames.")
 @click.option("--record", "record_dir", type=click.Path(file_okay=False), default=None,
               help="Save raw frames with timestamps and telemetry here (replay them with 'selfdrive replay DIR').")
-@click.option("--size", "size", default=None, help="Camera frame size WxH, e.g. 640x480.")
+@click.option("--size", "size", default=None,
+              help="Frame size WxH, e.g. 640x480: asked of a camera, checked on any other source.")
 @click.option("--fps", type=click.FloatRange(min=0.1), default=None, help="Camera frame rate.")
-@click.option("--topic", default=None, help="Image topic inside a rosbag.")
+@click.option("--topic", default=None, help="Image topic inside a rosbag (a live topic goes in ros:/TOPIC).")
 @handles_errors
 def run(
     source_uri: str,
@@ -189,15 +190,22 @@ def run(
     cfg = load_config(config_path)
     driver = Driver(cfg)
     src_opts: dict[str, Any] = {}
+    is_camera = source_uri.isdigit() or source_uri.startswith(("/dev/video", "camera:"))
+    is_ros = source_uri.startswith("ros:")
     if size is not None:
         try:
             w, h = (int(v) for v in size.lower().split("x"))
         except ValueError:
             raise click.BadParameter(f"size '{size}' is not WxH, e.g. 640x480", param_hint="--size") from None
-        src_opts.update(width=w, height=h)
+        # a camera is asked for the size; any other source is checked against it
+        src_opts.update(width=w, height=h) if is_camera else src_opts.update(expect_size=(w, h))
     if fps is not None:
+        if not is_camera:
+            raise click.BadParameter("only a camera takes a frame rate", param_hint="--fps")
         src_opts["fps"] = fps
     if topic is not None:
+        if is_ros:
+            raise click.BadParameter("give the topic in the URI, e.g. ros:/usb_cam/image_raw", param_hint="--topic")
         src_opts["topic"] = topic
     chassis_opts: dict[str, Any] = {}
     if chassis_uri.split(":", 1)[0].split("?", 1)[0] == "serial" and "protocol=text" not in chassis_uri:
@@ -237,10 +245,99 @@ def run(
     click.echo(f"stopped: {summary.stopped_by}")
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def sim() -> None:
-    """Drive the whole mission in the built-in simulator (not available yet)."""
-    _not_yet("sim", "the simulator issue")
+def _sim_detector(spec: str, cfg: Any) -> Any:
+    """``oracle`` -> the simulator's ground truth; ``onnx`` -> the shipped model; else a model path."""
+    if spec == "oracle":
+        return "oracle"
+    if spec == "onnx":
+        det = _open_detector(None, cfg)
+        if det is None:
+            raise SourceError("No sign model is shipped yet; use --detector oracle or give a model path.")
+        return det
+    if not Path(spec).exists():
+        raise SourceError(f"Detector '{spec}' is neither oracle, onnx nor an existing model file.")
+    return _open_detector(spec, cfg)
+
+
+def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video: bool,
+                      config_path: str | None, quiet: bool = False) -> Any:
+    from selfdrive.config import load_config
+    from selfdrive.sim.report import write_outputs
+    from selfdrive.sim.runner import run_scenario
+    from selfdrive.sim.scenario import load_scenario
+    from selfdrive.sim.video import SimVideoSink
+
+    scenario = load_scenario(name)
+    base = load_config(config_path) if config_path else None
+    cfg = scenario.build_config(base)
+    detector = _sim_detector(detector_spec, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    total = int(scenario.time_limit_s * scenario.fps)
+    video_sink: list[Any] = []
+
+    def hook(session: Any) -> list[Any]:
+        if video:
+            video_sink.append(SimVideoSink(session, out / "run.mp4", cfg.steering.setpoint_frac))
+        return list(video_sink)
+
+    label = f"sim {scenario.name}"
+    with click.progressbar(length=total, label=label, file=sys.stderr, show_percent=False,
+                           show_pos=False, hidden=quiet) as bar:
+        report, session = run_scenario(scenario, seed=seed, detector=detector, config=cfg,
+                                       sinks=[lambda rec: bar.update(1)], session_hook=hook)
+    for v in video_sink:
+        v.close()
+    write_outputs(report, session, out)
+    return report
+
+
+@main.command()
+@click.option("--scenario", "scenario_name", default="full-mission", show_default=True,
+              help="A built-in scenario name or a scenario YAML file.")
+@click.option("--all", "run_all", is_flag=True, help="Run every built-in scenario and print a table.")
+@click.option("--list", "list_only", is_flag=True, help="List the built-in scenarios and exit.")
+@click.option("--detector", "detector_spec", default="oracle", show_default=True,
+              help="oracle (ground truth), onnx (the shipped model) or a model path.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfdrive-sim", show_default=True,
+              help="Folder for report.json, run.mp4 and trajectory.png.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random choice.")
+@click.option("--video/--no-video", default=True, show_default=True, help="Write run.mp4.")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="A selfdrive config to drive with (the scenario's own settings still apply).")
+@handles_errors
+def sim(scenario_name: str, run_all: bool, list_only: bool, detector_spec: str, out_dir: str, seed: int,
+        video: bool, config_path: str | None) -> None:
+    """Drive a mission in the built-in simulator and report how well it went.
+
+    Writes OUT/report.json, OUT/run.mp4 (camera view beside the map) and OUT/trajectory.png.
+    With --all, every built-in scenario runs into OUT/<scenario>/ and the command fails if any
+    scenario fails.
+    """
+    from selfdrive.sim.report import summary_lines, table
+    from selfdrive.sim.scenario import builtin_scenarios, load_scenario
+
+    if list_only:
+        for name in builtin_scenarios():
+            click.echo(f"{name:28s} {load_scenario(name).description.strip().splitlines()[0][:70]}")
+        return
+    out = Path(out_dir)
+    if run_all:
+        reports = []
+        for name in builtin_scenarios():
+            reports.append(_run_one_scenario(name, detector_spec, out / name, seed, video, config_path))
+        click.echo(table(reports))
+        failed = [r.scenario for r in reports if not r.success]
+        if failed:
+            click.echo(f"{len(failed)} of {len(reports)} scenarios failed: {', '.join(failed)}", err=True)
+            sys.exit(1)
+        click.echo(f"all {len(reports)} scenarios succeeded; reports in {out}/")
+        return
+    report = _run_one_scenario(scenario_name, detector_spec, out, seed, video, config_path)
+    for line in summary_lines(report):
+        click.echo(line)
+    click.echo(f"wrote {out}/report.json" + (", run.mp4" if video else "") + ", trajectory.png")
+    if not report.success:
+        sys.exit(1)
 
 
 @main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})

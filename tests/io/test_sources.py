@@ -274,9 +274,9 @@ def test_keyword_options_reach_the_source(video_path):
         ),
         ("camera:0?fps=1&fps=2", "Option 'fps' is given twice"),
         ("camera:0?clock=now", "can only be given from Python"),
-        ("ros:/camera/rgb/image_raw", "The 'ros' source .* is not available in this installation"),
+        ("ros:/camera/rgb/image_raw?fps=30", r"Unknown option 'fps' for 'ros:/camera/rgb/image_raw\?fps=30'"),
         ("sim:straight", "The 'sim' source"),
-        ("rosbag:run.bag", "The 'rosbag' source"),
+        ("rosbag:run.bag", r"ROS bag 'run.bag' does not exist"),
     ],
 )
 def test_bad_source_uris_are_rejected_by_name(uri, match):
@@ -353,7 +353,7 @@ def test_serial_geometry_options_reach_the_wheel_speeds(board):
         ("serial:/dev/x?track_m=0", r"Option 'track_m' .* it must be a positive number"),
         ("serial?twist_to_rps=x", "can only be given from Python"),
         ("none?history=many", "Option 'history'"),
-        ("ros:/cmd_vel", "The 'ros' chassis .* is not available"),
+        ("ros:/cmd_vel?rate=10", r"Unknown option 'rate' for 'ros:/cmd_vel\?rate=10'"),
         ("sim", "The 'sim' chassis"),
     ],
 )

@@ -5,7 +5,10 @@ Sources (:func:`open_source`):
 - ``clip.mp4`` or ``file:clip.mp4``: a video file (``?fps=25``);
 - ``recorded/``, ``file:recorded`` or ``folder:recorded``: an image folder (``?fps=15``);
 - ``0``, ``/dev/video0``, ``camera:0`` or ``camera:/dev/video0``: a camera
-  (``?width=640&height=480&fps=30``).
+  (``?width=640&height=480&fps=30``);
+- ``run.bag``, a rosbag2 folder (it holds ``metadata.yaml``) or ``rosbag:run.bag?topic=/cam``:
+  the images of a recorded bag (``topic``);
+- ``ros:/depth_cam/rgb/image_raw``: a live ROS1 image topic (``?compressed=true&timeout_s=2``).
 
 Every source also takes ``expect_size=640x480`` (or ``expect_size=(640, 480)`` from Python).
 
@@ -15,7 +18,8 @@ Chassis (:func:`open_chassis`):
 - ``serial``, ``serial:/dev/ttyUSB0``, ``serial:/dev/ttyACM0?baud=115200&protocol=text``: a
   :class:`~selfdrive.io.chassis.SerialChassis` (options ``baud``, ``protocol``,
   ``low_battery_mv``, ``wheelbase_m``, ``track_m``, ``wheel_diameter_m``; from Python also
-  ``twist_to_rps``).
+  ``twist_to_rps``);
+- ``ros`` or ``ros:/jetauto_controller/cmd_vel``: geometry_msgs/Twist on a ROS1 topic.
 
 A factory is called as ``factory(uri, options)``: ``uri`` is the parsed :class:`Uri` (its
 ``query`` holds the ``?k=v`` options as strings) and ``options`` the caller's keyword options.
@@ -166,6 +170,10 @@ def _open_file(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
 
     if not uri.target:
         raise SourceError(f"Source '{uri.text}' names no file; give one, as in file:clip.mp4.")
+    from selfdrive.io.bag import is_bag_path  # imports neither rosbags nor rospy
+
+    if is_bag_path(uri.target):
+        return SOURCE_SCHEMES["rosbag"](uri, options)
     if Path(uri.target).is_dir():
         return _open_folder(uri, options)
     opts = _Options(uri, options, SourceError)
@@ -193,6 +201,41 @@ def _open_camera(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
     return CameraSource(device, **kwargs)
 
 
+def _flag(text: str) -> bool:
+    lowered = text.strip().lower()
+    if lowered in ("1", "true", "yes", "on"):
+        return True
+    if lowered in ("0", "false", "no", "off"):
+        return False
+    raise ValueError("use true or false")
+
+
+def _open_ros_source(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    from selfdrive.io.ros import DEFAULT_IMAGE_TOPIC, RosImageSource
+
+    opts = _Options(uri, options, SourceError)
+    kwargs = _drop_none(
+        compressed=opts.take("compressed", _flag),
+        timeout_s=opts.take("timeout_s", _positive_float),
+        expect_size=opts.take("expect_size", _size),
+    )
+    opts.finish()
+    return RosImageSource(uri.target or DEFAULT_IMAGE_TOPIC, **kwargs)
+
+
+def _open_rosbag(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    from selfdrive.io.bag import BagSource
+
+    if not uri.target:
+        raise SourceError(f"Source '{uri.text}' names no bag; give one, as in rosbag:run.bag.")
+    opts = _Options(uri, options, SourceError)
+    kwargs = _drop_none(
+        topic=opts.take("topic", str), expect_size=opts.take("expect_size", _size)
+    )
+    opts.finish()
+    return BagSource(uri.target, **kwargs)
+
+
 def _reserved(kind: str, error: type[SelfdriveError]) -> Callable[[Uri, Mapping[str, Any]], Any]:
     def factory(uri: Uri, options: Mapping[str, Any]) -> Any:
         raise error(
@@ -209,8 +252,8 @@ SOURCE_SCHEMES: dict[str, SourceFactory] = {
     "file": _open_file,
     "folder": _open_folder,
     "camera": _open_camera,
-    "ros": _reserved("source", SourceError),
-    "rosbag": _reserved("source", SourceError),
+    "ros": _open_ros_source,
+    "rosbag": _open_rosbag,
     "sim": _reserved("source", SourceError),
 }
 
@@ -281,12 +324,19 @@ def _open_serial(uri: Uri, options: Mapping[str, Any]) -> Chassis:
     return SerialChassis(uri.target or "/dev/ttyACM0", twist_to_rps=twist_to_rps, **kwargs)
 
 
+def _open_ros_chassis(uri: Uri, options: Mapping[str, Any]) -> Chassis:
+    from selfdrive.io.ros import DEFAULT_CMD_VEL_TOPIC, RosTwistChassis
+
+    _Options(uri, options, ChassisError).finish()
+    return RosTwistChassis(uri.target or DEFAULT_CMD_VEL_TOPIC)
+
+
 #: Chassis schemes. ``ros`` (publish geometry_msgs/Twist) and ``sim`` (the simulator's vehicle)
 #: are hook points: their entries are replaced with real factories.
 CHASSIS_SCHEMES: dict[str, ChassisFactory] = {
     "none": _open_none,
     "serial": _open_serial,
-    "ros": _reserved("chassis", ChassisError),
+    "ros": _open_ros_chassis,
     "sim": _reserved("chassis", ChassisError),
 }
 

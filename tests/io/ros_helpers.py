@@ -1,0 +1,333 @@
+"""A real ROS master for the tests, and a peer process that talks ROS to the code under test.
+
+As a module it gives the ``roscore`` fixture (import it into a test module), :class:`RosPeer`
+and :func:`wait_until`. Run as a script it is the peer: another process, with its own rospy
+node, that publishes test images or prints the Twists it receives as JSON lines::
+
+    python ros_helpers.py publish TOPIC --count 5 [--encoding rgb8|bgr8|mono8|png] [--zero-stamp]
+    python ros_helpers.py echo-twist TOPIC
+
+The peer prints ``ready`` once it is connected, ``done`` when it has published everything, and
+stays alive (so its connections stay open) until its standard input closes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import warnings
+import xmlrpc.client
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DIST_PACKAGES = "/usr/lib/python3/dist-packages"
+#: The stamp of test image k is IMAGE_STAMP0_S + k seconds.
+IMAGE_STAMP0_S = 1000.25
+
+
+def expected_rgb(k: int, width_px: int, height_px: int) -> np.ndarray:
+    """The RGB pixels of test image ``k``: every channel varies, so a channel swap shows."""
+    ys, xs = np.mgrid[0:height_px, 0:width_px]
+    red = (xs * 7 + k) % 256
+    green = (ys * 5 + 3) % 256
+    blue = np.full_like(xs, 255 - k % 256)
+    return np.dstack([red, green, blue]).astype(np.uint8)
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Poll ``predicate`` every 5 ms until it holds; fail the test after ``timeout_s``."""
+    deadline_s = time.monotonic() + timeout_s
+    pause = threading.Event()
+    while not predicate():
+        if time.monotonic() > deadline_s:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        pause.wait(0.005)
+
+
+# -- the master -------------------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+class RosMaster:
+    """A roscore subprocess on a free local port; ``uri`` is its ROS_MASTER_URI."""
+
+    def __init__(self, ros_home: Path, start_timeout_s: float = 30.0) -> None:
+        self.port = _free_port()
+        self.uri = f"http://127.0.0.1:{self.port}"
+        self.env = {
+            **os.environ,
+            "ROS_MASTER_URI": self.uri,
+            "ROS_HOSTNAME": "127.0.0.1",
+            "ROS_HOME": str(ros_home),
+        }
+        self.env.pop("ROS_IP", None)
+        self._log = open(ros_home / "roscore.log", "wb")  # noqa: SIM115 - closed in stop()
+        self.process = subprocess.Popen(
+            ["roscore", "-p", str(self.port)],
+            env=self.env,
+            stdin=subprocess.DEVNULL,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # its own process group: stop() ends roscore's children too
+        )
+        try:
+            self._wait_online(start_timeout_s, ros_home / "roscore.log")
+        except BaseException:
+            self.stop()
+            raise
+
+    def _wait_online(self, timeout_s: float, log_path: Path) -> None:
+        master = xmlrpc.client.ServerProxy(self.uri)
+        deadline_s = time.monotonic() + timeout_s
+        pause = threading.Event()
+        while True:
+            if self.process.poll() is not None:
+                raise RuntimeError(
+                    f"roscore exited with {self.process.returncode}: {log_path.read_text()[-2000:]}"
+                )
+            try:
+                code, _, _ = master.getSystemState("/selfdrive_tests")
+                if code == 1:
+                    return
+            except OSError:
+                pass
+            if time.monotonic() > deadline_s:
+                raise RuntimeError(f"roscore did not answer at {self.uri} within {timeout_s} s")
+            pause.wait(0.05)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGINT)  # roscore shuts its nodes down on SIGINT
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout=10)
+        self._log.close()
+
+
+#: Set to 1 (as CI does) to make a missing ROS installation fail the ROS tests, not skip them.
+REQUIRE_ROS_ENV = "SELFDRIVE_REQUIRE_ROS"
+
+
+def skip_or_fail(reason: str) -> None:
+    """Skip the test for ``reason``, or fail it when ``SELFDRIVE_REQUIRE_ROS=1``."""
+    if os.environ.get(REQUIRE_ROS_ENV) == "1":
+        pytest.fail(f"{reason} ({REQUIRE_ROS_ENV}=1 requires it)", pytrace=False)
+    pytest.skip(reason, allow_module_level=True)
+
+
+def _rospy_or_skip() -> None:
+    from selfdrive.errors import SourceError
+    from selfdrive.io.ros import import_rospy, install_hint
+
+    if shutil.which("roscore") is None:
+        skip_or_fail(f"roscore not installed: {install_hint()}")
+    try:
+        import_rospy()
+    except SourceError as err:
+        skip_or_fail(str(err))
+
+
+@pytest.fixture(scope="session")
+def roscore(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosMaster]:
+    """A real ROS master for the whole test session, and this process's environment set for it.
+
+    Session scope, not module scope: rospy allows one node per process, and that node stays
+    bound to the master it registered with.
+    """
+    _rospy_or_skip()
+    saved = {k: os.environ.get(k) for k in ("ROS_MASTER_URI", "ROS_HOSTNAME", "ROS_HOME", "ROS_IP")}
+    master = RosMaster(tmp_path_factory.mktemp("ros_home"))
+    os.environ.update(
+        ROS_MASTER_URI=master.uri, ROS_HOSTNAME="127.0.0.1", ROS_HOME=master.env["ROS_HOME"]
+    )
+    os.environ.pop("ROS_IP", None)
+    try:
+        yield master
+    finally:
+        rospy = sys.modules.get("rospy")
+        if rospy is not None and rospy.core.is_initialized():
+            with warnings.catch_warnings():  # rospy 1.15 still calls Condition.notifyAll
+                warnings.simplefilter("ignore", DeprecationWarning)
+                rospy.signal_shutdown("selfdrive tests finished")  # before its master goes away
+        master.stop()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+# -- the peer ---------------------------------------------------------------------------------
+
+
+class RosPeer:
+    """This file run as a peer process with its own ROS node (see the module docstring)."""
+
+    def __init__(self, *args: str) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=dict(os.environ),
+        )
+        self._lines: queue.Queue[str | None] = queue.Queue()
+        self._stderr: list[str] = []
+        threading.Thread(target=self._pump_stdout, daemon=True).start()
+        threading.Thread(target=self._pump_stderr, daemon=True).start()
+
+    def _pump_stdout(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self._lines.put(line.rstrip("\n"))
+        self._lines.put(None)
+
+    def _pump_stderr(self) -> None:
+        assert self.process.stderr is not None
+        self._stderr.extend(self.process.stderr)
+
+    def line(self, timeout_s: float = 20.0) -> str:
+        """The peer's next line of output; fails the test on timeout or exit."""
+        try:
+            line = self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            raise AssertionError(f"peer said nothing for {timeout_s} s") from None
+        if line is None:
+            self.process.wait(timeout=5)
+            raise AssertionError(
+                f"peer exited with {self.process.returncode}: {''.join(self._stderr)[-2000:]}"
+            )
+        return line
+
+    def expect(self, text: str, timeout_s: float = 20.0) -> None:
+        line = self.line(timeout_s)
+        assert line == text, f"peer said {line!r}, expected {text!r}"
+
+    def json(self, timeout_s: float = 20.0) -> dict[str, float]:
+        return json.loads(self.line(timeout_s))
+
+    def stop(self) -> None:
+        if self.process.stdin is not None and not self.process.stdin.closed:
+            self.process.stdin.close()  # the peer's cue to exit
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait(timeout=10)
+
+    def __enter__(self) -> RosPeer:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+
+def _peer_publish(rospy, args) -> None:  # noqa: ANN001
+    import cv2
+    from sensor_msgs.msg import CompressedImage, Image
+
+    compressed = args.encoding == "png"
+    pub = rospy.Publisher(
+        args.topic, CompressedImage if compressed else Image, queue_size=None, tcp_nodelay=True
+    )
+    if args.count == 0:
+        print("ready", flush=True)
+        return
+    _wait_for(lambda: pub.get_num_connections() >= 1, "a subscriber")
+    print("ready", flush=True)
+    for k in range(args.count):
+        rgb = expected_rgb(k, args.width, args.height)
+        if compressed:
+            msg = CompressedImage(format="png", data=cv2.imencode(".png", rgb[..., ::-1])[1].tobytes())
+        elif args.encoding == "mono8":
+            msg = Image(height=args.height, width=args.width, encoding="mono8", step=args.width)
+            msg.data = rgb[..., 0].tobytes()
+        else:
+            pixels = rgb if args.encoding == "rgb8" else rgb[..., ::-1]
+            msg = Image(height=args.height, width=args.width, encoding=args.encoding)
+            msg.step, msg.data = args.width * 3, np.ascontiguousarray(pixels).tobytes()
+        if not args.zero_stamp:
+            msg.header.stamp = rospy.Time.from_sec(IMAGE_STAMP0_S + k)
+        pub.publish(msg)  # synchronous: written to the subscriber's socket on return
+    print("done", flush=True)
+
+
+def _peer_echo_twist(rospy, args) -> None:  # noqa: ANN001
+    from geometry_msgs.msg import Twist
+
+    lock = threading.Lock()
+
+    def on_twist(msg: Twist) -> None:
+        record = {
+            "vx": msg.linear.x,
+            "vy": msg.linear.y,
+            "vz": msg.linear.z,
+            "wx": msg.angular.x,
+            "wy": msg.angular.y,
+            "wz": msg.angular.z,
+        }
+        with lock:
+            print(json.dumps(record), flush=True)
+
+    rospy.Subscriber(args.topic, Twist, on_twist, queue_size=None, tcp_nodelay=True)
+    print("ready", flush=True)
+
+
+def _wait_for(predicate: Callable[[], bool], what: str, timeout_s: float = 20.0) -> None:
+    deadline_s = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline_s:
+            sys.exit(f"peer: no {what} within {timeout_s} s")
+        time.sleep(0.005)
+
+
+def _peer_main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="ROS peer process for selfdrive's tests")
+    sub = parser.add_subparsers(dest="mode", required=True)
+    pub = sub.add_parser("publish")
+    pub.add_argument("topic")
+    pub.add_argument("--count", type=int, default=1)
+    pub.add_argument("--width", type=int, default=32)
+    pub.add_argument("--height", type=int, default=24)
+    pub.add_argument("--encoding", default="rgb8", choices=["rgb8", "bgr8", "mono8", "png"])
+    pub.add_argument("--zero-stamp", action="store_true")
+    echo = sub.add_parser("echo-twist")
+    echo.add_argument("topic")
+    args = parser.parse_args()
+
+    sys.path.append(DIST_PACKAGES)
+    warnings.simplefilter("ignore")  # rospy's note that queue_size=None publishes synchronously
+    import rospy
+
+    rospy.init_node("selfdrive_test_peer", anonymous=True, disable_signals=True)
+    if args.mode == "publish":
+        _peer_publish(rospy, args)
+    else:
+        _peer_echo_twist(rospy, args)
+    sys.stdin.read()  # keep the node and its connections until the test closes our stdin
+    rospy.signal_shutdown("test finished")
+
+
+if __name__ == "__main__":
+    _peer_main()
