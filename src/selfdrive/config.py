@@ -104,7 +104,7 @@ class CameraConfig:
 
     hfov_deg: float = field(default=66.0, metadata=_rng(1.0, 179.0))
     height_m: float = field(default=0.25, metadata=_rng(0.0, 5.0, lo_open=True))
-    pitch_deg: float = field(default=24.7, metadata=_rng(0.0, 89.0, lo_open=True))
+    pitch_deg: float = field(default=24.52, metadata=_rng(0.0, 89.0, lo_open=True))
     forward_m: float = field(default=0.10, metadata=_rng(-2.0, 2.0))
     lateral_m: float = field(default=0.0, metadata=_rng(-2.0, 2.0))
 
@@ -185,12 +185,18 @@ class SignsConfig:
     red_lost_s: float = field(default=2.0, metadata=_rng(0.0, None))
     #: Obey red lights everywhere, not only while slowing for a crosswalk (the original).
     red_anywhere: bool = False
+    #: Obey red only in the first this-many metres of the slow-down (past the stop line a
+    #: robot should clear the crossing, not stop on it); None = the whole slow-down.
+    red_window_m: float | None = None
     #: Red lights outside this box-area band are ignored (fractions of the frame area).
     red_min_area_frac: float = field(default=0.0, metadata=_rng(0.0, 1.0))
     red_max_area_frac: float = field(default=1.0, metadata=_rng(0.0, 1.0))
     #: Right-turn sign: box area that arms the turn (1500 px² at 640x480), held this long.
     right_area_frac: float = field(default=1500 / (REF_W_PX * REF_H_PX), metadata=_rng(0.0, 1.0))
     right_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
+    #: The turn's rate; or, if right_turn_radius_m is set, the rate that gives that radius.
+    right_turn_wz_radps: float = field(default=-0.45, metadata=_rng(-10.0, 0.0))
+    right_turn_radius_m: float | None = None
     #: Distance driven on after the turn is armed before turning (0: turn at once, as the original).
     right_delay_m: float = field(default=0.0, metadata=_rng(0.0, None))
     #: The turn ends once at least this much is turned (counted from the commands) ...

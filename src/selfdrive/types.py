@@ -95,6 +95,9 @@ class StripResult:
     center_x_px: float = -1.0  # -1 when the line was not found in the strip
     center_y_px: float = -1.0
     area_px2: float = 0.0
+    #: The blob touches the strip's left or right edge: part of the line may be cut off, so its
+    #: centre is biased towards the inside of the strip.
+    clipped: bool = False
 
 
 @dataclass(frozen=True, slots=True)

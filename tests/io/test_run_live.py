@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from selfdrive.app import GuardedChassis, LoopFault, Watchdog, run_live
-from selfdrive.config import Config, RunConfig
+from selfdrive.config import ChassisConfig, Config, RunConfig
+from selfdrive.control.kinematics import WheelSpeeds, mecanum_twist
 from selfdrive.control.driver import Driver
 from selfdrive.errors import ChassisError, SourceError
 from selfdrive.io.base import ChassisBase, SourceBase
@@ -246,9 +247,13 @@ def test_selfdrive_run_drives_the_serial_board_from_a_clip_and_stops_it_at_the_e
     points = board.wait_for_setpoints(10)
     moving = [p for p in points if any(abs(v) > 1e-6 for v in p.values())]
     assert moving, "the board never got a driving command"
-    fwd = moving[0]
-    # forward: left motors positive, right motors mirrored (negative)
-    assert fwd[1] > 0 and fwd[2] > 0 and fwd[3] < 0 and fwd[4] < 0
+    # back from the board's motor set-points (right side mirrored) to the body twist
+    cfg = ChassisConfig()
+    c = math.pi * cfg.wheel_diameter_m
+    first = moving[0]
+    twist = mecanum_twist(WheelSpeeds((first[1] * c, first[2] * c, -first[3] * c, -first[4] * c)), cfg)
+    assert twist.vx_mps == pytest.approx(0.15, abs=1e-4)
+    assert twist.vy_mps == pytest.approx(0.0, abs=1e-4)
     assert all(v == 0.0 for v in points[-1].values())
     assert "45 frames" in out or "frames" in out
     assert (tmp_path / "rec" / "frames.jsonl").read_text().count("\n") >= 1

@@ -186,7 +186,12 @@ class Driver:
             elif sc.red_anywhere and red_on and not green_on:
                 state = dataclasses.replace(state, red_from=mode)
                 go(Mode.RED_STOP, "red light")
-            elif mode is Mode.SLOW and red_on and not green_on:
+            elif (
+                mode is Mode.SLOW
+                and red_on
+                and not green_on
+                and (sc.red_window_m is None or state.slow_travelled_m <= sc.red_window_m)
+            ):
                 state = dataclasses.replace(state, red_from=Mode.SLOW)
                 go(Mode.RED_STOP, "red light at the crosswalk")
             elif (
@@ -251,7 +256,9 @@ class Driver:
         elif mode in (Mode.PARKED, Mode.HELD, Mode.RED_STOP):
             cmd, reason = STOP, mode.value
         elif mode is Mode.TURN_RIGHT:
-            cmd = Twist(cfg.steering.cruise_speed_mps, 0.0, cfg.steering.curve_wz_radps)
+            v = cfg.steering.cruise_speed_mps
+            wz = -v / sc.right_turn_radius_m if sc.right_turn_radius_m else sc.right_turn_wz_radps
+            cmd = Twist(v, 0.0, wz)
             reason = "turning right"
         else:
             speed = cfg.steering.slow_speed_mps if mode is Mode.SLOW else cfg.steering.cruise_speed_mps

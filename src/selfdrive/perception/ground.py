@@ -117,9 +117,14 @@ def line_pose(
 def strips_to_ground(
     strips: Sequence[StripResult], cam: CameraConfig, width_px: int, height_px: int
 ) -> list[tuple[float, float]]:
-    """Ground points (x forward, y left) of the strip centres that found the line."""
+    """Ground points (x forward, y left) of the strip centres that found the line.
+
+    Blobs cut by a strip's side are left out while an uncut one exists: their centre lies
+    inside the strip, not on the line.
+    """
     out = []
-    for s in strips:
+    whole = [s for s in strips if s.found and not s.clipped]
+    for s in whole or strips:
         if s.found:
             g = pixel_to_ground(s.center_x_px, s.center_y_px, cam, width_px, height_px)
             if g is not None:

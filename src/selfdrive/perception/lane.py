@@ -31,8 +31,9 @@ def threshold_lab(bgr: np.ndarray, cfg: LaneConfig) -> np.ndarray:
     return cv2.dilate(mask, _KERNEL)
 
 
-def largest_blob_center(mask: np.ndarray, min_area_px2: float) -> tuple[float, float, float] | None:
-    """Centre (x, y) and area of the largest external contour above ``min_area_px2``, or None."""
+def largest_blob_center(mask: np.ndarray, min_area_px2: float) -> tuple[float, float, float, bool] | None:
+    """Centre (x, y), area and whether it touches the left or right edge of the mask, for the
+    largest external contour above ``min_area_px2``; None if there is none."""
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     best = None
     best_area = float(min_area_px2)
@@ -43,7 +44,9 @@ def largest_blob_center(mask: np.ndarray, min_area_px2: float) -> tuple[float, f
     if best is None:
         return None
     (cx, cy), _, _ = cv2.minAreaRect(best)
-    return float(cx), float(cy), float(best_area)
+    x, _, w, _ = cv2.boundingRect(best)
+    clipped = x <= 0 or x + w >= mask.shape[1]
+    return float(cx), float(cy), float(best_area), clipped
 
 
 def _strip_mask(bgr: np.ndarray, y0: int, y1: int, x0: int, x1: int, cfg: LaneConfig) -> np.ndarray:
@@ -89,8 +92,8 @@ def observe_lane(bgr: np.ndarray, cfg: LaneConfig) -> LaneObservation:
         if blob is None:
             results.append(StripResult(y0, y1, x0, x1, weight, False))
         else:
-            cx, cy, area = blob
-            results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area))
+            cx, cy, area, clipped = blob
+            results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area, clipped))
     return observe_from_strips(results, w, h)
 
 
@@ -105,6 +108,6 @@ def observe_lane_full_frame(bgr: np.ndarray, cfg: LaneConfig) -> LaneObservation
         if blob is None:
             results.append(StripResult(y0, y1, x0, x1, weight, False))
         else:
-            cx, cy, area = blob
-            results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area))
+            cx, cy, area, clipped = blob
+            results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area, clipped))
     return observe_from_strips(results, w, h)

@@ -1,0 +1,272 @@
+"""Scenarios: YAML files describing a world, a start, a robot, disturbances and what must happen.
+
+Built-in scenarios ship in ``selfdrive/sim/scenarios/*.yaml``; a user may pass a path.
+Schema (every key optional except ``name``)::
+
+    name: traffic-light
+    description: Stop at the red light before the crosswalk, go at green.
+    world: full-mission          # a built-in world (full-mission, loop) or a full world spec
+    lights: {red_s: 6, green_s: 6, phase_s: 0}   # override every traffic light's cycle
+    start: {s_m: 0.2, offset_m: 0.0, yaw_deg: 0.0}
+    end: {s_m: 2.4, parked_hold_s: 1.0}          # route distance from the start, or parked
+    time_limit_s: 60
+    fps: 30
+    vehicle: {model: mecanum, tau_s: 0.05, delay_s: 0.0}
+    camera: {hfov_deg: 66, height_m: 0.25, pitch_deg: 24.52, forward_m: 0.10, latency_s: 0.0}
+    disturbances: {gain: 1.0, color_cast_bgr: [1, 1, 1], noise_sigma: 0, blur_sigma_px: 0,
+                   motion_blur_px: 0, shadows: 0}
+    oracle: {box_jitter_px: 0, dropout_p: 0, false_positive_rate: 0, max_range_m: 2.0}
+    config: {steering: {cruise_speed_mps: 0.3}}   # selfdrive config overrides
+    expect:
+      events: [crosswalk_slow, red_stop, green_go]  # must happen, in this order
+      max_rms_lateral_error_m: 0.02
+      ...
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from selfdrive.config import Config, build_dataclass, config_from_dict
+from selfdrive.errors import ConfigError
+from selfdrive.sim.world import World, default_full_mission_spec
+
+
+@dataclass(frozen=True, slots=True)
+class StartSpec:
+    """Where the robot starts, in route coordinates."""
+
+    s_m: float = 0.0
+    offset_m: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class EndSpec:
+    """When the run ends (besides the time limit): after ``s_m`` of route progress, or once
+    parked for ``parked_hold_s``. With neither, it ends at the time limit."""
+
+    s_m: float | None = None
+    parked_hold_s: float | None = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleCfg:
+    model: str = "mecanum"
+    tau_s: float = 0.05
+    delay_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class CameraCfg:
+    width_px: int = 640
+    height_px: int = 480
+    hfov_deg: float = 66.0
+    height_m: float = 0.25
+    pitch_deg: float = 24.52
+    forward_m: float = 0.10
+    #: The image delivered at t shows the world at t - latency_s.
+    latency_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class DisturbCfg:
+    gain: float = 1.0
+    color_cast_bgr: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    noise_sigma: float = 0.0
+    blur_sigma_px: float = 0.0
+    motion_blur_px: int = 0
+    #: Number of random dark polygons laid on the mat (seeded).
+    shadows: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class OracleCfg:
+    box_jitter_px: float = 0.0
+    dropout_p: float = 0.0
+    false_positive_rate: float = 0.0
+    max_range_m: float = 2.0
+    score: float = 0.95
+
+
+@dataclass(frozen=True, slots=True)
+class LightsCfg:
+    red_s: float | None = None
+    green_s: float | None = None
+    phase_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Expect:
+    """What a successful run must show. ``None`` = not checked."""
+
+    events: tuple[str, ...] = ()
+    max_rms_lateral_error_m: float | None = 0.02
+    max_lateral_error_m: float | None = 0.06
+    max_lane_departures: int | None = 0
+    max_red_light_violations: int | None = 0
+    min_distance_m: float | None = None
+    park_inside: bool | None = None
+    max_park_lateral_error_m: float | None = None
+    max_park_heading_error_deg: float | None = None
+    right_turn_taken: bool | None = None
+    max_crosswalk_speed_mps: float | None = None
+    #: The robot must stop at least this far before the stop line when it stops for red.
+    min_stop_before_line_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    name: str
+    description: str = ""
+    world: str = "full-mission"
+    start: StartSpec = field(default_factory=StartSpec)
+    end: EndSpec = field(default_factory=EndSpec)
+    time_limit_s: float = 120.0
+    fps: float = 30.0
+    vehicle: VehicleCfg = field(default_factory=VehicleCfg)
+    camera: CameraCfg = field(default_factory=CameraCfg)
+    disturbances: DisturbCfg = field(default_factory=DisturbCfg)
+    oracle: OracleCfg = field(default_factory=OracleCfg)
+    lights: LightsCfg = field(default_factory=LightsCfg)
+    expect: Expect = field(default_factory=Expect)
+    #: Where it came from (a file path or "built-in").
+    origin: str = "built-in"
+    #: The world spec (a dict; built from ``world`` when that names a built-in world).
+    world_spec: dict = field(default_factory=dict, compare=False, repr=False)
+    #: selfdrive config overrides (a dict, merged over the defaults).
+    config_overrides: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def build_world(self) -> World:
+        try:
+            return World.from_spec(self.world_spec)
+        except ConfigError as err:
+            raise ConfigError(f"Scenario '{self.origin}': {err}") from None
+
+    def build_config(self, base: Config | None = None) -> Config:
+        """The selfdrive config for this scenario: the defaults (or ``base``) with its overrides."""
+        from selfdrive.config import config_to_dict
+
+        data = config_to_dict(base) if base is not None else copy.deepcopy(SIM_ROBOT_CONFIG)
+        _deep_merge(data, copy.deepcopy(self.config_overrides))
+        if base is None and "chassis" not in self.config_overrides and self.vehicle.model != "mecanum":
+            data.setdefault("chassis", {})["kind"] = self.vehicle.model
+        return config_from_dict(data, f"{self.origin} (config)")
+
+
+#: The simulated robot's calibration: what a user would measure on a real JetAuto with this
+#: camera and this mat (docs/calibration.md). Its camera looks further ahead than the
+#: original's, so the crosswalk counts as close higher up in the image and the slow-down
+#: covers more road; the right sign is seen 1.35 m before its corner.
+SIM_ROBOT_CONFIG: dict = {
+    "signs": {
+        "crosswalk_band": [0.77, 0.83],
+        "crosswalk_distance_m": 0.65,
+        "right_delay_m": 1.35,
+        "right_turn_radius_m": 0.3333,
+        "red_window_m": 0.15,
+    },
+}
+
+
+def _deep_merge(dst: dict, src: dict) -> None:
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict):
+            _deep_merge(dst[k], v)
+        else:
+            dst[k] = v
+
+
+def builtin_worlds() -> dict[str, dict]:
+    """Named worlds a scenario can refer to."""
+    full = default_full_mission_spec()
+    loop = copy.deepcopy(full)
+    loop["objects"] = []
+    loop.pop("mission_end_s_m", None)
+    return {"full-mission": full, "loop": loop}
+
+
+def _apply_lights(spec: dict, lights: LightsCfg) -> dict:
+    changes = {k: v for k, v in dataclasses.asdict(lights).items() if v is not None}
+    if not changes:
+        return spec
+    spec = copy.deepcopy(spec)
+    for obj in spec.get("objects", []):
+        if obj.get("type") == "traffic_light":
+            obj.update(changes)
+    return spec
+
+
+def scenario_from_dict(data: Any, origin: str) -> Scenario:
+    if not isinstance(data, dict):
+        raise ConfigError(f"Scenario '{origin}' must be a mapping at the top level.")
+    data = dict(data)
+    world = data.pop("world", "full-mission")
+    overrides = data.pop("config", {}) or {}
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"Scenario '{origin}': key 'config' must be a mapping of selfdrive config overrides.")
+    if "name" not in data:
+        raise ConfigError(f"Scenario '{origin}' has no 'name'.")
+    try:
+        sc = build_dataclass(Scenario, data)
+    except ConfigError as err:
+        raise ConfigError(f"Scenario '{origin}': {err}") from None
+    if isinstance(world, str):
+        worlds = builtin_worlds()
+        if world not in worlds:
+            raise ConfigError(f"Scenario '{origin}': world '{world}' is unknown; built-in worlds: {', '.join(worlds)}.")
+        spec, world_name = worlds[world], world
+    elif isinstance(world, dict):
+        spec, world_name = world, "custom"
+    else:
+        raise ConfigError(f"Scenario '{origin}': key 'world' must be a built-in world name or a world spec mapping.")
+    spec = _apply_lights(spec, sc.lights)
+    sc = dataclasses.replace(sc, world=world_name, origin=origin, world_spec=spec, config_overrides=overrides)
+    if sc.fps <= 0 or sc.time_limit_s <= 0:
+        raise ConfigError(f"Scenario '{origin}': fps and time_limit_s must be positive.")
+    # fail now, not after the run, if the world or the config is wrong
+    sc.build_world()
+    sc.build_config()
+    return sc
+
+
+def _scenario_dir() -> Any:
+    return resources.files("selfdrive.sim").joinpath("scenarios")
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with selfdrive, in a sensible running order."""
+    names = [p.name[:-5] for p in _scenario_dir().iterdir() if p.name.endswith(".yaml")]
+    first = ["lane-loop", "traffic-light", "crosswalk", "right-turn", "parking", "full-mission"]
+    return [n for n in first if n in names] + sorted(n for n in names if n not in first)
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario YAML file by path."""
+    path = Path(name_or_path)
+    if name_or_path.endswith((".yaml", ".yml")) or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"Scenario file '{name_or_path}' does not exist.")
+        text = path.read_text(encoding="utf-8")
+        origin = str(path)
+    else:
+        res = _scenario_dir().joinpath(f"{name_or_path}.yaml")
+        if not res.is_file():
+            known = ", ".join(builtin_scenarios())
+            raise ConfigError(f"Scenario '{name_or_path}' is not built in (built-ins: {known}) and is not a file.")
+        text = res.read_text(encoding="utf-8")
+        origin = f"{name_or_path} (built-in)"
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"Scenario '{origin}' is not valid YAML{where}.") from None
+    return scenario_from_dict(data, origin)

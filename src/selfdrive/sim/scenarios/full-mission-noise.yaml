@@ -1,0 +1,23 @@
+name: full-mission-noise
+description: >
+  The full mission with sensor noise (sigma 8 of 255), two shadows across the road, and a noisy detector (box jitter, dropouts).
+world: full-mission
+# red when the robot reaches the crosswalk (about t = 7.4 s), green from t = 12.5 s
+lights: {red_s: 6.0, green_s: 6.0, phase_s: 5.5}
+start: {s_m: 0.0}
+disturbances: {noise_sigma: 8.0, shadows: 2}
+oracle: {box_jitter_px: 3.0, dropout_p: 0.1}
+end: {parked_hold_s: 1.0}
+time_limit_s: 150
+expect:
+  events: [crosswalk_slow, red_stop, green_go, crosswalk_done, right_turn, right_turn_done, park_start, parked]
+  max_rms_lateral_error_m: 0.02
+  max_lateral_error_m: 0.06
+  max_lane_departures: 0
+  max_red_light_violations: 0
+  min_stop_before_line_m: 0.1
+  max_crosswalk_speed_mps: 0.11
+  right_turn_taken: true
+  park_inside: true
+  max_park_lateral_error_m: 0.03
+  max_park_heading_error_deg: 5.0
