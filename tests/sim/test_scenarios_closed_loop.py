@@ -1,0 +1,49 @@
+"""Closed-loop runs of every built-in scenario: the core drives, the simulator scores."""
+
+from __future__ import annotations
+
+import pytest
+
+from selfdrive.sim.runner import run_scenario
+from selfdrive.sim.scenario import builtin_scenarios, load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_every_built_in_scenario_succeeds_with_the_oracle(name):
+    report, _ = run_scenario(load_scenario(name), seed=0)
+    assert report.success, report.failures
+    assert report.metrics["lane_departures"] == 0
+    assert report.metrics["red_light_violations"] == 0
+
+
+def test_the_full_mission_meets_the_driving_targets():
+    report, session = run_scenario(load_scenario("full-mission"), seed=0)
+    m, p = report.metrics, report.park
+    assert report.success, report.failures
+    assert m["rms_lateral_error_m"] <= 0.02
+    assert m["max_lateral_error_m"] <= 0.06
+    assert m["lane_departures"] == 0
+    assert m["red_light_violations"] == 0
+    assert m["right_turn_taken"] is True
+    assert p["inside"] is True
+    assert abs(p["lateral_error_m"]) <= 0.03
+    assert abs(p["heading_error_deg"]) <= 5.0
+    kinds = [e["kind"] for e in report.events]
+    assert kinds == ["crosswalk_slow", "red_stop", "green_go", "crosswalk_done",
+                     "right_turn", "right_turn_done", "park_start", "parked"]
+    # it waited at the red light: the stop lasted until the light turned green
+    red = next(e["t_s"] for e in report.events if e["kind"] == "red_stop")
+    green = next(e["t_s"] for e in report.events if e["kind"] == "green_go")
+    light = session.world.objects_of(__import__("selfdrive.sim.world", fromlist=["TrafficLight"]).TrafficLight)[0]
+    assert light.state_at(green - 0.1) == "red" and light.state_at(green + 0.05) == "green"
+    assert green - red > 4.0
+
+
+def test_the_same_seed_gives_the_same_run():
+    sc = load_scenario("full-mission-noise")
+    a, _ = run_scenario(sc, seed=3)
+    b, _ = run_scenario(sc, seed=3)
+    assert a.metrics["rms_lateral_error_m"] == b.metrics["rms_lateral_error_m"]
+    assert a.events == b.events
