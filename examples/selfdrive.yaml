@@ -7,7 +7,7 @@ lane:
   color: yellow                 # the line on the robot's left
   lab_min: [135, 129, 132]      # OpenCV 8-bit L, a, b lower limits
   lab_max: [255, 255, 255]
-  # lab_config: lab_config.yaml # a Hiwonder file: its entry for `color` replaces lab_min/lab_max
+  lab_config: null              # a Hiwonder lab_config.yaml: its entry for `color` replaces lab_min/lab_max
   lab_section: Stereo           # Stereo = depth camera, Mono = USB camera
   blur_sigma: 3.0
   strips:                       # [y0, y1, x0, x1, weight] as fractions of the frame
@@ -16,16 +16,34 @@ lane:
     - [0.6875, 0.75, 0.0, 0.5, 0.1]     # rows 330..360
   min_area_frac: 0.0000977      # 30 px² of 640x480
 
+camera:                         # where the camera sits (for the geometric law; docs/calibration.md)
+  hfov_deg: 66.0                # horizontal field of view
+  height_m: 0.25                # lens above the ground
+  pitch_deg: 24.52              # pitched down
+  forward_m: 0.10               # ahead of the robot's centre
+  lateral_m: 0.0                # left of the robot's centre line
+
 steering:
-  measure: max_x                # the PID acts on the largest strip centre (the original), or: centroid
+  law: geometric                # geometric (below) or original (the JetAuto program's pixel PID)
+  # geometric: strip centres go onto the ground, a circle is fitted through them, and the robot
+  # steers the path line_offset_m to the right of the line: curvature feed-forward plus a PID
+  # on (lateral error + heading_lookahead_m * heading error)
+  line_offset_m: 0.20           # half the lane width: the robot keeps to the lane centre
+  lateral_kp: 15.0              # rad/s per metre
+  lateral_ki: 0.0
+  lateral_kd: 0.0
+  heading_lookahead_m: 0.18
+  curvature_feedforward: 1.0
+  # original: a PID on the line's x in the image, and a fixed turn when it sweeps right
+  measure: max_x                # the largest strip centre (the original), or: centroid
   kp: 6.4                       # rad/s per frame width of error (0.01 rad/s per px at 640)
   ki: 0.0
   kd: 0.0
   setpoint_frac: 0.125          # 80 px of 640: where the line sits when the robot is centred
-  wz_limit_radps: 0.8
-  heading_gain: 0.0             # feed-forward from the line's bearing (rad/s per rad)
   curve_x_frac: 0.3125          # 200 px: beyond it the line sweeps right in a curve ...
   curve_wz_radps: -0.45         # ... taken at this fixed rate
+  # both laws
+  wz_limit_radps: 0.8
   cruise_speed_mps: 0.15
   slow_speed_mps: 0.10
   stale_s: 0.5                  # a gap in the frames this long resets the PID integral
@@ -37,13 +55,17 @@ signs:
   light_clear_s: 0.1            # ... and is forgotten after this long unseen
   red_lost_s: 2.0               # a red stop ends at green, or after red is unseen this long
   red_anywhere: false           # the original obeys lights only while slowing for a crosswalk
+  red_window_m: null            # obey red only this far into the slow-down (null: all of it)
   red_min_area_frac: 0.0
   red_max_area_frac: 1.0
   right_area_frac: 0.00488      # 1500 px²: a right sign this big arms the turn
   right_confirm_s: 0.0
+  right_turn_wz_radps: -0.45    # the turn's fixed rate ...
+  right_turn_radius_m: null     # ... or the rate that gives this radius at the current speed
   right_delay_m: 0.0            # drive on this far before turning
   right_min_turn_deg: 45.0      # the turn ends after at least this much turning ...
   right_end_s: 0.2              # ... once the line is back left of curve_x this long (6 frames)
+  right_cooldown_s: 2.0         # no new turn this soon after one
   right_timeout_s: 8.0
   crosswalk_band: [0.9167, 0.9583]   # rows 440..460: the nearest crosswalk is close
   crosswalk_confirm_s: 0.15     # 5 frames at 30 Hz
@@ -71,7 +93,7 @@ chassis:
   max_steer_deg: 37.0           # Ackermann only
 
 detector:
-  # model: my_signs.onnx        # default: the model shipped with selfdrive
+  model: null                   # an ONNX model file; null: the model shipped with selfdrive
   iou: 0.4
   max_rate_hz: 15.0
 

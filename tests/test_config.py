@@ -356,3 +356,30 @@ def test_dumped_lab_config_keeps_the_other_colours_and_sets_the_size(tmp_path):
 def test_strip_pixels_round_to_the_nearest_pixel():
     spec = StripSpec(y0=0.5, y1=0.75, x0=1 / 3, x1=2 / 3, weight=1.0)
     assert spec.pixels(100, 10) == (5, 8, 33, 67)
+
+
+def test_the_commented_example_config_is_complete_and_gives_the_defaults():
+    from pathlib import Path
+
+    import yaml
+
+    from selfdrive.config import config_to_dict
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "selfdrive.yaml"
+    raw = yaml.safe_load(path.read_text())
+    defaults = config_to_dict(Config())
+    # every key of every section is listed in the example, so users can see all knobs
+    for section, values in defaults.items():
+        assert set(raw[section]) == set(values), section
+    loaded = config_to_dict(load_config(path))
+
+    def close(a, b):
+        if isinstance(a, dict):
+            return all(close(a[k], b[k]) for k in a)
+        if isinstance(a, list):
+            return len(a) == len(b) and all(close(x, y) for x, y in zip(a, b))
+        if isinstance(a, float):
+            return abs(a - b) <= 1e-3 * max(1.0, abs(b))
+        return a == b
+
+    assert close(loaded, defaults)

@@ -137,8 +137,6 @@ class SteeringConfig:
     #: Where the line should be, as a fraction of the frame width (80 px at 640).
     setpoint_frac: float = field(default=80 / REF_W_PX, metadata=_rng(0.0, 1.0))
     wz_limit_radps: float = field(default=0.8, metadata=_rng(0.0, 10.0, lo_open=True))
-    #: Feed-forward from the line's bearing: wz += heading_gain * angle (rad/s per rad).
-    heading_gain: float = field(default=0.0, metadata=_rng(None, None))
     #: Line beyond this fraction of the width means a right curve (200 px at 640).
     curve_x_frac: float = field(default=200 / REF_W_PX, metadata=_rng(0.0, 1.0))
     curve_wz_radps: float = field(default=-0.45, metadata=_rng(-10.0, 10.0))

@@ -289,10 +289,8 @@ class Driver:
         x = lane.max_x_px if st.measure == "max_x" else lane.x_px
         meas = x / w
         pid, out = pid_step(self.gains, state.pid, st.setpoint_frac, meas, t_s)
-        wz = out.output + st.heading_gain * math.radians(lane.angle_deg)
-        wz = min(max(wz, -st.wz_limit_radps), st.wz_limit_radps)
         state = dataclasses.replace(state, pid=pid)
-        return state, Twist(speed_mps, 0.0, wz), out, meas, "lane keeping"
+        return state, Twist(speed_mps, 0.0, out.output), out, meas, "lane keeping"
 
     def _follow_geometric(
         self, state: DriveState, lane: LaneObservation, speed_mps: float, t_s: float
