@@ -283,19 +283,12 @@ def mecanum_board_rps(
 ) -> tuple[float, float, float, float]:
     """JetAuto mecanum wheel speeds for motors 1..4, in board order and sign, in rev/s.
 
-    Motors are front-left, rear-left, front-right, rear-right. The right side is negated
-    because its motors are mounted mirrored. REFERENCE.md section 3.
+    Motors are front-left, rear-left, front-right, rear-right; the right side is negated
+    because its motors are mounted mirrored (REFERENCE.md section 3). The kinematics are
+    :mod:`selfdrive.control.kinematics`'; this only binds the geometry.
     """
-    k_m = (wheelbase_m + track_m) / 2.0
-    vx, vy, wz = twist.vx_mps, twist.vy_mps, twist.wz_radps
-    front_left = vx - vy - k_m * wz
-    rear_left = vx + vy - k_m * wz
-    front_right = vx + vy + k_m * wz
-    rear_right = vx - vy + k_m * wz
-    per_rev_m = math.pi * wheel_diameter_m  # distance one wheel revolution rolls
-    return (
-        front_left / per_rev_m,
-        rear_left / per_rev_m,
-        -front_right / per_rev_m,
-        -rear_right / per_rev_m,
-    )
+    from selfdrive.config import ChassisConfig
+    from selfdrive.control.kinematics import twist_to_board_rps
+
+    cfg = ChassisConfig(wheelbase_m=wheelbase_m, track_m=track_m, wheel_diameter_m=wheel_diameter_m)
+    return twist_to_board_rps(twist, cfg)
