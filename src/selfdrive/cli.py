@@ -346,16 +346,15 @@ def detect() -> None:
     _not_yet("detect", "the sign detector issue")
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def calibrate() -> None:
-    """Find LAB colour thresholds for the line (not available yet)."""
-    _not_yet("calibrate", "the calibration issue")
+def _register_tools() -> None:
+    # calibrate and bench live in their own module; they share this group's error handling
+    from selfdrive.cli_tools import bench, calibrate
+
+    main.add_command(calibrate)
+    main.add_command(bench)
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def bench() -> None:
-    """Measure perception, detector and run-loop speed on this machine (not available yet)."""
-    _not_yet("bench", "the benchmarks issue")
+_register_tools()
 
 
 if __name__ == "__main__":  # pragma: no cover

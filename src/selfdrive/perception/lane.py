@@ -10,6 +10,7 @@ result is pixel-for-pixel the full-frame chain's at a fraction of the cost.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -80,34 +81,31 @@ def observe_from_strips(
     return LaneObservation(True, x, max_x, angle, tuple(strips), width_px, height_px)
 
 
-def observe_lane(bgr: np.ndarray, cfg: LaneConfig) -> LaneObservation:
-    """Find the line in the configured strips of a BGR frame."""
-    if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
-        raise ValueError(f"expected a BGR uint8 image HxWx3, got shape {bgr.shape} {bgr.dtype}")
-    h, w = bgr.shape[:2]
+def _observe(
+    w: int, h: int, cfg: LaneConfig, strip_mask: Callable[[int, int, int, int], np.ndarray]
+) -> LaneObservation:
     min_area = cfg.min_area_frac * w * h
     results = []
     for y0, y1, x0, x1, weight in strip_pixels(cfg, w, h):
-        blob = largest_blob_center(_strip_mask(bgr, y0, y1, x0, x1, cfg), min_area)
+        blob = largest_blob_center(strip_mask(y0, y1, x0, x1), min_area)
         if blob is None:
             results.append(StripResult(y0, y1, x0, x1, weight, False))
         else:
             cx, cy, area, clipped = blob
             results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area, clipped))
     return observe_from_strips(results, w, h)
+
+
+def observe_lane(bgr: np.ndarray, cfg: LaneConfig) -> LaneObservation:
+    """Find the line in the configured strips of a BGR frame."""
+    if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
+        raise ValueError(f"expected a BGR uint8 image HxWx3, got shape {bgr.shape} {bgr.dtype}")
+    h, w = bgr.shape[:2]
+    return _observe(w, h, cfg, lambda y0, y1, x0, x1: _strip_mask(bgr, y0, y1, x0, x1, cfg))
 
 
 def observe_lane_full_frame(bgr: np.ndarray, cfg: LaneConfig) -> LaneObservation:
     """The original's order of work (threshold the whole frame, then crop): a reference."""
     h, w = bgr.shape[:2]
     mask = threshold_lab(bgr, cfg)
-    min_area = cfg.min_area_frac * w * h
-    results = []
-    for y0, y1, x0, x1, weight in strip_pixels(cfg, w, h):
-        blob = largest_blob_center(np.ascontiguousarray(mask[y0:y1, x0:x1]), min_area)
-        if blob is None:
-            results.append(StripResult(y0, y1, x0, x1, weight, False))
-        else:
-            cx, cy, area, clipped = blob
-            results.append(StripResult(y0, y1, x0, x1, weight, True, cx + x0, cy + y0, area, clipped))
-    return observe_from_strips(results, w, h)
+    return _observe(w, h, cfg, lambda y0, y1, x0, x1: np.ascontiguousarray(mask[y0:y1, x0:x1]))
