@@ -289,15 +289,18 @@ class Watchdog(threading.Thread):
         self.fresh_s = clock()
         self.fired = 0
         self._halt = threading.Event()
+        # armed by the first command from a fresh frame: before it the robot is stopped anyway
+        self._armed = False
 
     def feed(self) -> None:
         self.fresh_s = self.clock()
+        self._armed = True
 
     def run(self) -> None:
         period = min(0.02, self.timeout_s / 4)
         tripped = False
         while not self._halt.wait(period):
-            stale = self.clock() - self.fresh_s > self.timeout_s
+            stale = self._armed and self.clock() - self.fresh_s > self.timeout_s
             if stale and not tripped:
                 self.guard.stop()
                 self.fired += 1
@@ -513,12 +516,12 @@ def run_live(
             frames += 1
             tel = getattr(chassis, "telemetry", None)
             if callable(tel):
-                rec.extra["chassis"] = tel()
+                rec.extra["chassis"] = tel()  # battery, IMU: the chassis warns of a low battery itself
             for sink in sinks:
                 sink(rec)
     finally:
-        guard.stop()
         watchdog.halt()
+        guard.stop()
         grabber.halt()
         if worker is not None:
             worker.halt()

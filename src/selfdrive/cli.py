@@ -62,17 +62,27 @@ def _frame_total(source: Any) -> int | None:
 @click.version_option(package_name="selfdrive")
 def main() -> None:
     """Camera-based driving for small robots on a track mat: lane keeping, signs, lights, parking."""
+    import logging
+
+    # warnings from the run loop (watchdog, low battery) go to stderr as one line each
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.WARNING, format="warning: %(message)s")
 
 
 @main.command()
 @click.argument("clip")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for telemetry.jsonl and annotated.mp4.")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None, help="selfdrive YAML config or a Hiwonder lab_config.yaml.")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for telemetry.jsonl and annotated.mp4.")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="selfdrive YAML config or a Hiwonder lab_config.yaml.")
 @click.option("--max-frames", type=click.IntRange(min=1), default=None, help="Stop after this many frames.")
-@click.option("--fps", type=click.FloatRange(min=0.1), default=None, help="Frame rate for an image folder without timestamps.")
+@click.option("--fps", type=click.FloatRange(min=0.1), default=None,
+              help="Frame rate for an image folder without timestamps.")
 @click.option("--video/--no-video", default=True, show_default=True, help="Write annotated.mp4.")
 @handles_errors
-def replay(clip: str, out_dir: str, config_path: str | None, max_frames: int | None, fps: float | None, video: bool) -> None:
+def replay(
+    clip: str, out_dir: str, config_path: str | None, max_frames: int | None, fps: float | None, video: bool
+) -> None:
     """Drive a recorded CLIP (a video file or a folder of images) through the pipeline.
 
     Writes OUT/telemetry.jsonl (one JSON object per frame) and OUT/annotated.mp4. The
@@ -212,7 +222,10 @@ def run(
         import functools
 
         chassis_opts["twist_to_rps"] = functools.partial(twist_to_board_rps, cfg=cfg.chassis)
-    detector = _open_detector(detector_spec, cfg)
+    is_sim = source_uri == "sim" or source_uri.startswith("sim:")
+    if detector_spec == "oracle" and not is_sim:
+        raise SourceError("The oracle detector needs the simulator: use --source sim (or sim:SCENARIO).")
+    detector = None if detector_spec == "oracle" else _open_detector(detector_spec, cfg)
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -222,6 +235,14 @@ def run(
     try:
         with open_chassis(chassis_uri, **chassis_opts) as chassis, open_source(source_uri, **src_opts) as source:
             sinks: list[Any] = []
+            if is_sim:
+                from selfdrive.sim.oracle import OracleNoise
+                from selfdrive.sim.runner import SimOracle, SimSession
+
+                if isinstance(source, SimSession):
+                    sinks.append(source.observe)  # the scenario's end (parked) needs the mode
+                    if detector_spec in (None, "oracle"):
+                        detector = SimOracle(source, OracleNoise(), source.scenario.oracle.max_range_m, 0.95)
             recorder = telemetry = None
             if record_dir is not None:
                 recorder = FrameRecorder(record_dir)

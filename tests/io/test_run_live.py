@@ -20,8 +20,8 @@ import pytest
 
 from selfdrive.app import GuardedChassis, LoopFault, Watchdog, run_live
 from selfdrive.config import ChassisConfig, Config, RunConfig
-from selfdrive.control.kinematics import WheelSpeeds, mecanum_twist
 from selfdrive.control.driver import Driver
+from selfdrive.control.kinematics import WheelSpeeds, mecanum_twist
 from selfdrive.errors import ChassisError, SourceError
 from selfdrive.io.base import ChassisBase, SourceBase
 from selfdrive.io.chassis import SerialChassis
@@ -307,3 +307,42 @@ def test_selfdrive_run_bad_uris_print_one_line_and_exit_2(clip, args, message):
     assert message in err
     assert "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_low_battery_reported_by_the_board_is_warned_once_and_logged_in_telemetry(board, caplog):
+    records = []
+    with caplog.at_level("WARNING"), SerialChassis(board.port, low_battery_mv=10_500) as chassis:
+        board.send_battery(9_800)
+        assert chassis.wait_for_feedback(lambda t: t.get("battery_mv") == 9_800, timeout_s=5.0)
+        board.send_battery(9_790)  # still low: no second warning
+        assert chassis.wait_for_feedback(lambda t: t.get("battery_mv") == 9_790, timeout_s=5.0)
+        run_live(ListSource(8), chassis, Driver(), sinks=[records.append], pace=True)
+    assert records and all(r.extra["chassis"]["battery_mv"] == 9_790 for r in records)
+    assert all(r.extra["chassis"]["low_battery"] is True for r in records)
+    warnings = [r.getMessage() for r in caplog.records if "battery low" in r.getMessage()]
+    assert len(warnings) == 1 and "9.80 V" in warnings[0]
+
+
+def test_the_simulator_is_a_live_source_and_chassis_for_the_run_loop():
+    from selfdrive.io.registry import open_chassis, open_source
+
+    with open_source("sim:lane-loop") as source, open_chassis("sim") as chassis:
+        summary = run_live(source, chassis, Driver(source.scenario.build_config()), max_frames=20, pace=True)
+        assert summary.frames == 20
+        assert source.progress_m > 0.05  # the commands reached the simulated robot and it drove
+        assert source.cmd == STOP  # and the last one stopped it
+
+
+def test_selfdrive_run_on_the_simulator_with_the_oracle_detector():
+    proc = _selfdrive("run", "--source", "sim:parking", "--chassis", "sim", "--max-frames", "15")
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "15 frames" in out
+    assert "stopped: max frames" in out
+
+
+def test_the_oracle_detector_needs_the_simulator(clip):
+    proc = _selfdrive("run", "--source", str(clip), "--chassis", "none", "--detector", "oracle")
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "needs the simulator" in err

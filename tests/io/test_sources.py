@@ -275,7 +275,7 @@ def test_keyword_options_reach_the_source(video_path):
         ("camera:0?fps=1&fps=2", "Option 'fps' is given twice"),
         ("camera:0?clock=now", "can only be given from Python"),
         ("ros:/camera/rgb/image_raw?fps=30", r"Unknown option 'fps' for 'ros:/camera/rgb/image_raw\?fps=30'"),
-        ("sim:straight", "The 'sim' source"),
+        ("sim:straight", "Scenario 'straight' is not built in"),
         ("rosbag:run.bag", r"ROS bag 'run.bag' does not exist"),
     ],
 )
@@ -354,7 +354,7 @@ def test_serial_geometry_options_reach_the_wheel_speeds(board):
         ("serial?twist_to_rps=x", "can only be given from Python"),
         ("none?history=many", "Option 'history'"),
         ("ros:/cmd_vel?rate=10", r"Unknown option 'rate' for 'ros:/cmd_vel\?rate=10'"),
-        ("sim", "The 'sim' chassis"),
+        ("sim?speed=2", "Unknown option 'speed'"),
     ],
 )
 def test_bad_chassis_uris_are_rejected_by_name(uri, match):

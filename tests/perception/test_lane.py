@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from selfdrive.config import SteeringConfig, Config, LaneConfig, StripSpec
+from selfdrive.config import Config, LaneConfig, SteeringConfig, StripSpec
 from selfdrive.control.driver import Driver
 from selfdrive.perception.lane import (
     largest_blob_center,

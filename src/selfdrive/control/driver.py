@@ -112,7 +112,9 @@ class Driver:
 
     # -- operator requests ------------------------------------------------------------
 
-    def hold(self, state: DriveState, t_s: float, reason: str = "operator stop") -> tuple[DriveState, Transition | None]:
+    def hold(
+        self, state: DriveState, t_s: float, reason: str = "operator stop"
+    ) -> tuple[DriveState, Transition | None]:
         """Put the robot into a held stop (from the live view or a fault); aborts any plan."""
         if state.mode is Mode.HELD:
             return state, None

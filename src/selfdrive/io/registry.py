@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl
 
-from selfdrive.errors import ChassisError, SelfdriveError, SourceError
+from selfdrive.errors import ChassisError, ConfigError, SelfdriveError, SourceError
 from selfdrive.io.base import Chassis, FrameSource
 
 _SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.\-]+):(.*)$", re.DOTALL)
@@ -246,6 +246,27 @@ def _reserved(kind: str, error: type[SelfdriveError]) -> Callable[[Uri, Mapping[
     return factory
 
 
+def _open_sim_source(uri: Uri, options: Mapping[str, Any]) -> FrameSource:
+    """``sim`` or ``sim:SCENARIO[?seed=N]``: the simulator's camera (built-in name or YAML path)."""
+    from selfdrive.sim.live import open_live_session
+
+    opts = _Options(uri, options, SourceError)
+    seed = opts.take("seed", int, 0)
+    opts.finish()
+    try:
+        return open_live_session(uri.target or "full-mission", seed=seed)
+    except ConfigError as err:
+        raise SourceError(f"Source '{uri.text}': {err}") from None
+
+
+def _open_sim_chassis(uri: Uri, options: Mapping[str, Any]) -> Chassis:
+    """``sim``: the simulated robot of the ``sim`` source opened in this process."""
+    from selfdrive.sim.live import SimChassis
+
+    _Options(uri, options, ChassisError).finish()
+    return SimChassis()
+
+
 #: Source schemes. ``ros`` (a ROS image topic), ``rosbag`` (a recorded bag) and ``sim`` (the
 #: built-in simulator) are hook points: their entries are replaced with real factories.
 SOURCE_SCHEMES: dict[str, SourceFactory] = {
@@ -254,7 +275,7 @@ SOURCE_SCHEMES: dict[str, SourceFactory] = {
     "camera": _open_camera,
     "ros": _open_ros_source,
     "rosbag": _open_rosbag,
-    "sim": _reserved("source", SourceError),
+    "sim": lambda uri, options: _open_sim_source(uri, options),
 }
 
 
@@ -337,7 +358,7 @@ CHASSIS_SCHEMES: dict[str, ChassisFactory] = {
     "none": _open_none,
     "serial": _open_serial,
     "ros": _open_ros_chassis,
-    "sim": _reserved("chassis", ChassisError),
+    "sim": lambda uri, options: _open_sim_chassis(uri, options),
 }
 
 

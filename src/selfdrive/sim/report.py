@@ -38,10 +38,11 @@ def _fmt(v, unit: str = "", nd: int = 3) -> str:
 def summary_lines(r: SimReport) -> list[str]:
     m = r.metrics
     lines = [
-        f"{r.scenario}: {'SUCCESS' if r.success else 'FAILED'} ({r.ended_by}) after {r.sim_time_s:.1f} s of sim time "
-        f"in {r.wall_time_s:.1f} s ({m.get('real_time_factor') or 0:.1f}x real time), {r.frames} frames, "
+        f"{r.scenario}: {'SUCCESS' if r.success else 'FAILED'} ({r.ended_by}) after {r.sim_time_s:.1f} s "
+        f"of sim time in {r.wall_time_s:.1f} s ({m.get('real_time_factor') or 0:.1f}x real time), {r.frames} frames, "
         f"detector {r.detector}",
-        f"  lateral error RMS {_fmt(m['rms_lateral_error_m'], ' m', 4)}, max {_fmt(m['max_lateral_error_m'], ' m', 4)}; "
+        f"  lateral error RMS {_fmt(m['rms_lateral_error_m'], ' m', 4)}, "
+        f"max {_fmt(m['max_lateral_error_m'], ' m', 4)}; "
         f"lane departures {m['lane_departures']}; red-light violations {m['red_light_violations']}; "
         f"distance {_fmt(m['distance_m'], ' m', 2)}",
     ]
@@ -56,7 +57,8 @@ def summary_lines(r: SimReport) -> list[str]:
         p = r.park
         extra.append(
             f"parked inside {_fmt(p['inside'])} (lateral {_fmt(p['lateral_error_m'], ' m', 3)}, "
-            f"longitudinal {_fmt(p['longitudinal_error_m'], ' m', 3)}, heading {_fmt(p['heading_error_deg'], ' deg', 1)})"
+            f"longitudinal {_fmt(p['longitudinal_error_m'], ' m', 3)}, "
+            f"heading {_fmt(p['heading_error_deg'], ' deg', 1)})"
         )
     if extra:
         lines.append("  " + "; ".join(extra))

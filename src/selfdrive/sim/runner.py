@@ -54,11 +54,11 @@ def _random_shadows(world: World, n: int, rng: np.random.Generator) -> tuple[Sha
     for _ in range(n):
         s = float(rng.uniform(0.0, world.route.length_m))
         p = world.route.pose_at(s)
-        w, l = rng.uniform(0.2, 0.6), rng.uniform(0.15, 0.5)
+        w, length = rng.uniform(0.2, 0.6), rng.uniform(0.15, 0.5)
         a = p.yaw_rad + rng.uniform(-0.8, 0.8)
         ca, sa = math.cos(a), math.sin(a)
         pts = []
-        for dx, dy in ((-l, -w), (l, -w), (l, w), (-l, w)):
+        for dx, dy in ((-length, -w), (length, -w), (length, w), (-length, w)):
             pts.append((p.x_m + dx / 2 * ca - dy / 2 * sa, p.y_m + dx / 2 * sa + dy / 2 * ca))
         out.append(Shadow(tuple(pts), float(rng.uniform(0.25, 0.5))))
     return tuple(out)
