@@ -7,6 +7,7 @@ process receiving real signals.
 
 from __future__ import annotations
 
+import json
 import math
 import signal
 import subprocess
@@ -256,7 +257,17 @@ def test_selfdrive_run_drives_the_serial_board_from_a_clip_and_stops_it_at_the_e
     assert twist.vy_mps == pytest.approx(0.0, abs=1e-4)
     assert all(v == 0.0 for v in points[-1].values())
     assert "45 frames" in out or "frames" in out
-    assert (tmp_path / "rec" / "frames.jsonl").read_text().count("\n") >= 1
+    recorded = [json.loads(x) for x in (tmp_path / "rec" / "frames.jsonl").read_text().splitlines()]
+    live = [json.loads(x) for x in (tmp_path / "rec" / "telemetry.jsonl").read_text().splitlines()]
+    assert len(recorded) == len(live) >= 10
+    # the recording plays back through the same pipeline, frame for frame and with its timestamps
+    again = subprocess.run([sys.executable, "-m", "selfdrive.cli", "replay", str(tmp_path / "rec"),
+                            "--out", str(tmp_path / "rep"), "--no-video"], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0, again.stderr
+    replayed = [json.loads(x) for x in (tmp_path / "rep" / "telemetry.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in replayed] == [r["frame"] for r in live]
+    assert [r["t_s"] for r in replayed] == pytest.approx([r["t_s"] for r in live], abs=1e-4)
+    assert [r["cmd"]["wz"] for r in replayed] == pytest.approx([r["cmd"]["wz"] for r in live], abs=1e-3)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
