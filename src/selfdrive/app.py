@@ -479,6 +479,8 @@ def run_live(
                 if isinstance(guard.failed, SelfdriveError):
                     raise guard.failed
                 raise LoopFault(f"The chassis failed: {guard.failed}") from guard.failed
+            if isinstance(grabber.error, SelfdriveError):
+                raise grabber.error  # a bad frame or a source that failed: the source's own words
             if grabber.error is not None:
                 raise LoopFault(f"The frame source failed: {grabber.error}") from grabber.error
             if worker is not None and worker.error is not None:

@@ -357,3 +357,22 @@ def test_the_oracle_detector_needs_the_simulator(clip):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "needs the simulator" in err
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--size", "320x240"], "is 640x480 px but 320x240 px was expected"),
+        (["--config", "BADCFG"], "unknown key 'steering.speed'"),
+        (["--size", "big"], "is not WxH"),
+    ],
+)
+def test_selfdrive_run_bad_frames_and_configs_print_one_line_and_exit_2(clip, tmp_path, extra, message):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("steering:\n  speed: 3\n")
+    args = [str(bad) if a == "BADCFG" else a for a in extra]
+    proc = _selfdrive("run", "--source", str(clip), "--chassis", "none", "--detector", "none", *args)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2, (out, err)
+    assert message in err
+    assert "Traceback" not in err
