@@ -1,0 +1,47 @@
+"""Overlays: what the robot saw and decided, drawn on a copy of the frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from selfdrive.annotate import CLASS_COLORS, annotate
+from selfdrive.perception.lane import observe_from_strips
+from selfdrive.types import Detection, StripResult, Twist
+
+
+def _lane():
+    strips = [
+        StripResult(450, 480, 0, 320, 0.7, True, 80.0, 465.0, 300.0),
+        StripResult(390, 420, 0, 320, 0.2, False),
+    ]
+    return observe_from_strips(strips, 640, 480)
+
+
+def test_annotation_draws_on_a_copy_and_leaves_the_frame_alone():
+    frame = np.zeros((480, 640, 3), np.uint8)
+    out = annotate(frame, _lane(), (Detection("red", (300, 40, 340, 120), 0.91),), "slow", Twist(0.1, 0, -0.2))
+    assert frame.max() == 0
+    assert out.shape == frame.shape and out is not frame
+    assert out.any()
+
+
+def test_the_detection_box_is_drawn_in_its_class_colour():
+    frame = np.zeros((480, 640, 3), np.uint8)
+    out = annotate(frame, detections=(Detection("green", (100, 100, 200, 200), 0.9),))
+    # the box's left edge, away from the label
+    assert tuple(int(v) for v in out[150, 100]) == CLASS_COLORS["green"]
+
+
+def test_found_and_missed_strips_and_the_line_centre_are_marked():
+    frame = np.zeros((480, 640, 3), np.uint8)
+    out = annotate(frame, _lane())
+    assert tuple(int(v) for v in out[450, 200]) == (0, 220, 255)  # found strip outline
+    assert tuple(int(v) for v in out[390, 200]) == (90, 90, 90)  # missed strip outline
+    assert tuple(int(v) for v in out[465, 83]) == (0, 0, 255)  # the centre dot (beside the centroid line)
+
+
+def test_mode_and_command_text_change_the_picture():
+    frame = np.zeros((480, 640, 3), np.uint8)
+    a = annotate(frame, mode="lane", cmd=Twist(0.15, 0, 0))
+    b = annotate(frame, mode="red_stop", cmd=Twist())
+    assert (a != b).any()
