@@ -127,7 +127,7 @@ def test_replay_of_an_unreadable_clip_exits_2(tmp_path):
     assert "Traceback" not in result.output
 
 
-@pytest.mark.parametrize("name", ["detect", "calibrate", "bench"])
+@pytest.mark.parametrize("name", ["detect"])
 def test_unbuilt_commands_say_so_and_fail(name):
     result = CliRunner().invoke(main, [name])
     assert result.exit_code != 0

@@ -186,9 +186,12 @@ def run_loop(
     duration_s: float | None = None,
     expect_size: tuple[int, int] | None = None,
     extra: Callable[[Frame], dict] | None = None,
+    controls: Callable[[Pipeline, float], None] | None = None,
     clock: Callable[[], float] = time.perf_counter,
 ) -> RunSummary:
     """Drive every frame of ``source`` in order until it ends, ``max_frames`` or ``duration_s``.
+
+    ``controls`` is called once per frame with the pipeline (the live view's stop button).
 
     Detection runs synchronously on every frame (deterministic: replay and the simulator use
     this loop). A non-finite command is replaced by a stop and the robot held. The chassis
@@ -216,6 +219,8 @@ def run_loop(
                 stopped_by = "duration"
                 break
             dets = detector.detect(frame.image) if detector is not None else None
+            if controls is not None:
+                controls(pipe, frame.t_s)
             rec = pipe.step(frame, dets, t0, clock, extra(frame) if extra else None)
             chassis.send(rec.cmd)
             latencies.append(rec.latency_s)

@@ -11,6 +11,7 @@ from typing import Any
 
 import click
 
+from selfdrive.cli_tools import view_option
 from selfdrive.errors import LoopFault, SelfdriveError, SourceError
 
 #: Exit code for usage and input errors (bad config, missing file, unknown URI, ...).
@@ -79,21 +80,26 @@ def main() -> None:
 @click.option("--fps", type=click.FloatRange(min=0.1), default=None,
               help="Frame rate for an image folder without timestamps.")
 @click.option("--video/--no-video", default=True, show_default=True, help="Write annotated.mp4.")
+@view_option
 @handles_errors
 def replay(
-    clip: str, out_dir: str, config_path: str | None, max_frames: int | None, fps: float | None, video: bool
+    clip: str, out_dir: str, config_path: str | None, max_frames: int | None, fps: float | None, video: bool,
+    view: str | None,
 ) -> None:
     """Drive a recorded CLIP (a video file or a folder of images) through the pipeline.
 
-    Writes OUT/telemetry.jsonl (one JSON object per frame) and OUT/annotated.mp4. The
-    commands go to a dry-run chassis.
+    Writes OUT/telemetry.jsonl (one JSON object per frame), OUT/annotated.mp4 and
+    OUT/summary.png (steering, speed, modes and detections over time). The commands go to
+    a dry-run chassis.
     """
     from selfdrive.app import run_loop
+    from selfdrive.cli_tools import live_view
     from selfdrive.config import load_config
     from selfdrive.control.driver import Driver
     from selfdrive.io.chassis import NullChassis
     from selfdrive.io.registry import open_source
     from selfdrive.io.sinks import AnnotatedVideoSink, TelemetryWriter, VideoWriter
+    from selfdrive.plots import read_telemetry, summary_png
 
     cfg = load_config(config_path)
     driver = Driver(cfg)
@@ -111,10 +117,16 @@ def replay(
             sinks: list[Any] = [tel]
             if video:
                 sinks.append(AnnotatedVideoSink(vw, cfg.steering.setpoint_frac))
-            with click.progressbar(length=total or 0, label="replay", file=sys.stderr, show_pos=True) as bar:
+            with live_view(view, cfg) as viewer, click.progressbar(
+                length=total or 0, label="replay", file=sys.stderr, show_pos=True
+            ) as bar:
                 sinks.append(lambda rec: bar.update(1))
-                summary = run_loop(source, chassis, driver, sinks=sinks, max_frames=max_frames)
+                if viewer is not None:
+                    sinks.append(viewer.sink)
+                summary = run_loop(source, chassis, driver, sinks=sinks, max_frames=max_frames,
+                                   controls=viewer.controls if viewer is not None else None)
     (out / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
+    summary_png(read_telemetry(out / "telemetry.jsonl"), out / "summary.png", title=f"replay {Path(clip).name}")
     _print_summary(summary, out)
 
 
@@ -169,6 +181,7 @@ def _open_detector(spec: str | None, cfg: Any) -> Any:
               help="Frame size WxH, e.g. 640x480: asked of a camera, checked on any other source.")
 @click.option("--fps", type=click.FloatRange(min=0.1), default=None, help="Camera frame rate.")
 @click.option("--topic", default=None, help="Image topic inside a rosbag (a live topic goes in ros:/TOPIC).")
+@view_option
 @handles_errors
 def run(
     source_uri: str,
@@ -181,6 +194,7 @@ def run(
     size: str | None,
     fps: float | None,
     topic: str | None,
+    view: str | None,
 ) -> None:
     """Drive a robot live from a camera, a ROS topic or a recording.
 
@@ -249,11 +263,16 @@ def run(
                 telemetry = TelemetryWriter(Path(record_dir) / "telemetry.jsonl")
                 sinks += [recorder, telemetry]
             try:
+                from selfdrive.cli_tools import live_view
                 from selfdrive.io.sources import CameraSource
 
                 live = isinstance(source, CameraSource) or source_uri.startswith("ros:")
-                summary = run_live(source, chassis, driver, detector=detector, sinks=sinks,
-                                   max_frames=max_frames, duration_s=duration_s, stop=stop, pace=not live)
+                with live_view(view, cfg) as viewer:
+                    if viewer is not None:
+                        sinks.append(viewer.sink)
+                    summary = run_live(source, chassis, driver, detector=detector, sinks=sinks,
+                                       max_frames=max_frames, duration_s=duration_s, stop=stop, pace=not live,
+                                       controls=viewer.controls if viewer is not None else None)
             finally:
                 if recorder is not None:
                     recorder.close()
@@ -281,8 +300,9 @@ def _sim_detector(spec: str, cfg: Any) -> Any:
 
 
 def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video: bool,
-                      config_path: str | None, quiet: bool = False) -> Any:
+                      config_path: str | None, quiet: bool = False, viewer: Any = None) -> Any:
     from selfdrive.config import load_config
+    from selfdrive.plots import TelemetryCollector, summary_png
     from selfdrive.sim.report import write_outputs
     from selfdrive.sim.runner import run_scenario
     from selfdrive.sim.scenario import load_scenario
@@ -302,13 +322,18 @@ def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video
         return list(video_sink)
 
     label = f"sim {scenario.name}"
+    collector = TelemetryCollector()
     with click.progressbar(length=total, label=label, file=sys.stderr, show_percent=False,
                            show_pos=False, hidden=quiet) as bar:
-        report, session = run_scenario(scenario, seed=seed, detector=detector, config=cfg,
-                                       sinks=[lambda rec: bar.update(1)], session_hook=hook)
+        sinks: list[Any] = [lambda rec: bar.update(1), collector]
+        if viewer is not None:
+            sinks.append(viewer.sink)
+        report, session = run_scenario(scenario, seed=seed, detector=detector, config=cfg, sinks=sinks,
+                                       session_hook=hook, controls=viewer.controls if viewer else None)
     for v in video_sink:
         v.close()
     write_outputs(report, session, out)
+    summary_png(collector.records, out / "summary.png", title=f"sim {scenario.name}")
     return report
 
 
@@ -325,27 +350,41 @@ def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video
 @click.option("--video/--no-video", default=True, show_default=True, help="Write run.mp4.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="A selfdrive config to drive with (the scenario's own settings still apply).")
+@view_option
 @handles_errors
 def sim(scenario_name: str, run_all: bool, list_only: bool, detector_spec: str, out_dir: str, seed: int,
-        video: bool, config_path: str | None) -> None:
+        video: bool, config_path: str | None, view: str | None) -> None:
     """Drive a mission in the built-in simulator and report how well it went.
 
-    Writes OUT/report.json, OUT/run.mp4 (camera view beside the map) and OUT/trajectory.png.
+    Writes OUT/report.json, OUT/run.mp4 (camera view beside the map), OUT/trajectory.png and
+    OUT/summary.png (steering, speed, modes and detections over time).
     With --all, every built-in scenario runs into OUT/<scenario>/ and the command fails if any
     scenario fails.
     """
-    from selfdrive.sim.report import summary_lines, table
     from selfdrive.sim.scenario import builtin_scenarios, load_scenario
 
     if list_only:
         for name in builtin_scenarios():
             click.echo(f"{name:28s} {load_scenario(name).description.strip().splitlines()[0][:70]}")
         return
+    from selfdrive.cli_tools import live_view
+    from selfdrive.config import load_config
+
     out = Path(out_dir)
+    with live_view(view, load_config(config_path)) as viewer:
+        _sim(scenario_name, run_all, detector_spec, out, seed, video, config_path, viewer)
+
+
+def _sim(scenario_name: str, run_all: bool, detector_spec: str, out: Path, seed: int, video: bool,
+         config_path: str | None, viewer: Any) -> None:
+    from selfdrive.sim.report import summary_lines, table
+    from selfdrive.sim.scenario import builtin_scenarios
+
     if run_all:
         reports = []
         for name in builtin_scenarios():
-            reports.append(_run_one_scenario(name, detector_spec, out / name, seed, video, config_path))
+            reports.append(_run_one_scenario(name, detector_spec, out / name, seed, video, config_path,
+                                             viewer=viewer))
         click.echo(table(reports))
         failed = [r.scenario for r in reports if not r.success]
         if failed:
@@ -353,7 +392,7 @@ def sim(scenario_name: str, run_all: bool, list_only: bool, detector_spec: str, 
             sys.exit(1)
         click.echo(f"all {len(reports)} scenarios succeeded; reports in {out}/")
         return
-    report = _run_one_scenario(scenario_name, detector_spec, out, seed, video, config_path)
+    report = _run_one_scenario(scenario_name, detector_spec, out, seed, video, config_path, viewer=viewer)
     for line in summary_lines(report):
         click.echo(line)
     click.echo(f"wrote {out}/report.json" + (", run.mp4" if video else "") + ", trajectory.png")

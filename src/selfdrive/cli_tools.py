@@ -1,24 +1,371 @@
-"""``selfdrive calibrate`` and ``selfdrive bench`` (click commands only)."""
+"""``selfdrive calibrate`` and ``selfdrive bench`` (click commands), and the ``--view`` plumbing
+that ``run``, ``replay`` and ``sim`` share (:data:`view_option`, :func:`live_view`)."""
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import math
 import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
 
 import click
 
+from selfdrive.errors import ConfigError, DetectorError, SourceError
 
-def _not_yet(name: str, issue: str) -> None:
-    click.echo(f"Error: 'selfdrive {name}' is not available yet ({issue}).", err=True)
-    sys.exit(1)
-
-
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def calibrate() -> None:
-    """Find LAB colour thresholds for the line (not available yet)."""
-    _not_yet("calibrate", "the calibration issue")
+# --- shared plumbing ---------------------------------------------------------------------------
 
 
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def bench() -> None:
-    """Measure perception, detector and run-loop speed on this machine (not available yet)."""
-    _not_yet("bench", "the benchmarks issue")
+def _handles_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """cli.handles_errors, looked up at call time (cli imports this module while it loads)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from selfdrive.cli import handles_errors
+
+        return handles_errors(fn)(*args, **kwargs)
+
+    return wrapper
+
+
+def parse_view(text: str | None) -> tuple[str, int] | None:
+    """The ``--view`` value as (host, port), or None; raises ConfigError (one line, exit 2)."""
+    if text is None:
+        return None
+    from selfdrive.view.base import parse_view_address
+
+    try:
+        return parse_view_address(text)
+    except ValueError as err:
+        raise ConfigError(f"--view: {err}.") from None
+
+
+#: ``--view [HOST:]PORT``: the decorated command receives ``view`` (text or None); hand it to
+#: :func:`live_view`, which checks it inside the command so a bad value is a one-line error.
+view_option = click.option(
+    "--view", "view", default=None, metavar="[HOST:]PORT",
+    help="Serve a live view in the browser on PORT (127.0.0.1) or HOST:PORT; any host but "
+         "loopback needs the token printed at start. 0 = any free port.",
+)
+
+
+@contextlib.contextmanager
+def live_view(view: str | None, cfg: Any, token: str | None = None) -> Iterator[Any]:
+    """Start the live view for ``view`` (``[HOST:]PORT`` text, or None) and print its address on
+    stderr; yields the :class:`~selfdrive.view.ViewServer` (None when ``view`` is None) and
+    closes it on the way out. ``cfg`` is the run's :class:`~selfdrive.config.Config`."""
+    address = parse_view(view)
+    if address is None:
+        yield None
+        return
+    from selfdrive.view import ViewServer
+
+    host, port = address
+    with ViewServer(host, port, token, lane_cfg=cfg.lane, setpoint_frac=cfg.steering.setpoint_frac) as srv:
+        click.echo(f"live view: {srv.url}", err=True)
+        if srv.token:
+            click.echo(f"live view token: {srv.token}", err=True)
+        yield srv
+
+
+# --- calibrate ---------------------------------------------------------------------------------
+
+
+def parse_region(text: str | None) -> tuple[int, int, int, int] | None:
+    """``x0,y0,x1,y1`` (pixels) -> a tuple, or None; raises ConfigError."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    if len(parts) != 4 or not all(p.strip().lstrip("-").isdigit() for p in parts):
+        raise ConfigError(f"--region '{text}' must be four integers x0,y0,x1,y1 in pixels.")
+    x0, y0, x1, y1 = (int(p) for p in parts)
+    return x0, y0, x1, y1
+
+
+def _read_frames(source_uri: str, n: int) -> list[Any]:
+    from selfdrive.io.registry import open_source
+
+    images = []
+    with open_source(source_uri) as source:
+        while len(images) < n:
+            frame = source.read()
+            if frame is None:
+                break
+            images.append(frame.image)
+    if not images:
+        raise SourceError(f"Source '{source_uri}' gave no frames; give a video, an image folder or a camera.")
+    return images
+
+
+def _load_yaml_mapping(path: Path) -> dict | None:
+    import yaml
+
+    if not path.exists():
+        return None
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f"Could not read the existing '{path}' to update it: {err}.") from None
+    if data is None:
+        return None
+    if not isinstance(data, dict):
+        raise ConfigError(f"The existing '{path}' is not a YAML mapping; give another --out file.")
+    return data
+
+
+def write_thresholds(path: str | Path, fmt: str, color: str, section: str, lab_min: tuple, lab_max: tuple,
+                     size_px: tuple[int, int]) -> Path:
+    """Write the limits to ``path`` as a Hiwonder lab_config.yaml (``fmt='hiwonder'``; other
+    colours of an existing file are kept) or as a selfdrive config (``fmt='selfdrive'``; the
+    ``lane`` section of an existing config is updated, the rest kept)."""
+    import yaml
+
+    from selfdrive.config import config_from_dict, dump_lab_config
+
+    p = Path(path)
+    existing = _load_yaml_mapping(p)
+    if fmt == "hiwonder":
+        if existing is not None and not isinstance(existing.get("lab"), dict):
+            raise ConfigError(f"The existing '{p}' is not a Hiwonder lab_config.yaml (no 'lab' mapping); "
+                              "give another --out file or --format selfdrive.")
+        text = dump_lab_config(lab_min, lab_max, color, section, size_px, existing)
+    else:
+        data = existing if existing is not None else {}
+        if "lab" in data and "lane" not in data:
+            raise ConfigError(f"The existing '{p}' is a Hiwonder lab_config.yaml; give --format hiwonder.")
+        lane = data.setdefault("lane", {}) if isinstance(data.get("lane"), dict) or "lane" not in data else None
+        if lane is None:
+            raise ConfigError(f"The existing '{p}' has a 'lane' key that is not a mapping; fix or replace it.")
+        lane.pop("lab_config", None)  # it would override the limits written here
+        lane["color"] = color
+        lane["lab_min"] = [int(v) for v in lab_min]
+        lane["lab_max"] = [int(v) for v in lab_max]
+        config_from_dict(data, str(p))  # what is written must load
+        text = yaml.safe_dump(data, sort_keys=False)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text, encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"Could not write '{p}': {err.strerror or err}.") from None
+    return p
+
+
+@click.command()
+@click.argument("source")
+@click.option("--color", default="yellow", show_default=True, help="The line colour (its name in lab_config.yaml).")
+@click.option("--region", "region_text", default=None, metavar="X0,Y0,X1,Y1",
+              help="Use the pixels inside this box (px, the line only) instead of finding the line.")
+@click.option("--frames", "n_frames", type=click.IntRange(min=1), default=30, show_default=True,
+              help="How many frames of SOURCE to use.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the thresholds here (the calibration page's Save button writes here too).")
+@click.option("--format", "fmt", type=click.Choice(["hiwonder", "selfdrive"]), default="hiwonder",
+              show_default=True, help="hiwonder: a lab_config.yaml; selfdrive: a config with a lane section.")
+@click.option("--section", default="Stereo", show_default=True, type=click.Choice(["Stereo", "Mono"]),
+              help="lab_config.yaml section: Stereo (depth camera) or Mono (USB camera).")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="selfdrive config whose lane strips and blur to use (and start the sliders from).")
+@click.option("--auto", "auto", is_flag=True, help="Headless: print the thresholds and the quality score (default).")
+@click.option("--view", "view", default=None, metavar="[HOST:]PORT",
+              help="Serve the calibration page (sliders, live mask preview, Save) on PORT or HOST:PORT "
+                   "instead; any host but loopback needs the token printed at start.")
+@_handles_errors
+def calibrate(source: str, color: str, region_text: str | None, n_frames: int, out_path: str | None,
+              fmt: str, section: str, config_path: str | None, auto: bool, view: str | None) -> None:
+    """Find LAB colour thresholds for the line in SOURCE (video, image folder or camera).
+
+    Finds the dominant line colour in the lane strips (or takes the pixels inside --region),
+    prints the limits and their quality, and with --out writes them. With --view it serves a
+    page with six sliders, a live mask preview and a Save button instead.
+    """
+    import dataclasses
+
+    from selfdrive.calibrate import auto_thresholds
+    from selfdrive.config import load_config
+
+    region = parse_region(region_text)
+    address = parse_view(view)
+    if auto and address is not None:
+        raise ConfigError("--auto is headless and --view opens a page; give one of them.")
+    cfg = load_config(config_path)
+    lane_cfg = dataclasses.replace(cfg.lane, color=color)
+    images = _read_frames(source, n_frames)
+    h, w = images[0].shape[:2]
+    if address is None:
+        result = auto_thresholds(images, lane_cfg, color, region)
+        _print_result(result, len(images))
+        if out_path is not None:
+            p = write_thresholds(out_path, fmt, color, section, result.lab_min, result.lab_max, (w, h))
+            click.echo(f"wrote {p} ({fmt})")
+        return
+    try:
+        result = auto_thresholds(images, lane_cfg, color, region)
+        start = (result.lab_min, result.lab_max)
+        _print_result(result, len(images))
+    except SourceError as err:
+        click.echo(f"note: {err} Starting from the configured limits.", err=True)
+        start = (lane_cfg.lab_min, lane_cfg.lab_max)
+    target = Path(out_path or ("lab_config.yaml" if fmt == "hiwonder" else "selfdrive.yaml"))
+
+    def save(lo: tuple, hi: tuple) -> str:
+        p = write_thresholds(target, fmt, color, section, lo, hi, (w, h))
+        click.echo(f"saved {list(lo)}..{list(hi)} to {p}")
+        return str(p)
+
+    _serve_calibration(images, lane_cfg, save, start, target, address)
+
+
+def _print_result(result: Any, n_frames: int) -> None:
+    q = result.quality
+    click.echo(f"lab_min: {list(result.lab_min)}")
+    click.echo(f"lab_max: {list(result.lab_max)}")
+    click.echo(
+        f"quality: score {q.score:.2f} (line {100 * q.line_frac:.1f} % of strip pixels, "
+        f"Fisher separation {q.fisher:.1f}, LAB distance {q.distance_lab:.1f}, "
+        f"line found in {100 * q.strips_found_frac:.0f} % of strips; {result.method}, "
+        f"{result.samples_px} px from {n_frames} frames)"
+    )
+    if q.score < 0.5:
+        click.echo("warning: the quality is low; try --region around the line or better light.", err=True)
+
+
+def _serve_calibration(images: list, lane_cfg: Any, save: Callable[[tuple, tuple], str], start: tuple,
+                       target: Path, view: tuple[str, int]) -> None:
+    from selfdrive.view import CalibrationServer
+
+    host, port = view
+    with CalibrationServer(images, lane_cfg, save, lab_min=start[0], lab_max=start[1], target=str(target),
+                           host=host, port=port) as srv:
+        click.echo(f"calibration page: {srv.url}")
+        if srv.token:
+            click.echo(f"token: {srv.token}")
+        click.echo("Ctrl+C ends it.")
+        try:
+            halt = threading.Event()
+            while not halt.wait(0.5):
+                pass
+        except KeyboardInterrupt:
+            click.echo("calibration page closed" + (f"; saved to {srv.saved[-1]}" if srv.saved else ", nothing saved"))
+
+
+# --- bench ---------------------------------------------------------------------------------------
+
+
+def _timings_ms(fn: Callable[[Any], Any], items: list[Any], warm_up: bool = True) -> list[float]:
+    if warm_up and items:
+        fn(items[0])  # first calls allocate buffers and fill caches: not what a running robot pays
+    out = []
+    for item in items:
+        t0 = time.perf_counter()
+        fn(item)
+        out.append((time.perf_counter() - t0) * 1000.0)
+    return out
+
+
+def _row(name: str, times_ms: list[float]) -> Any:
+    import numpy as np
+
+    from selfdrive.plots import BenchRow
+
+    if not times_ms:
+        return BenchRow(name, 0, math.nan, math.nan)
+    a = np.array(times_ms)
+    return BenchRow(name, len(a), float(np.median(a)), float(np.percentile(a, 95)))
+
+
+def _bench_model(model: str | None, cfg: Any) -> Path | None:
+    if model is not None:
+        p = Path(model)
+        if not p.is_file():
+            raise DetectorError(f"Model '{model}' does not exist; give an ONNX file or leave --model out.")
+        return p
+    if cfg.detector.model and Path(cfg.detector.model).is_file():
+        return Path(cfg.detector.model)
+    try:
+        from selfdrive.io.onnx import SHIPPED_MODEL_PATH
+    except ImportError:
+        return None
+    return Path(SHIPPED_MODEL_PATH) if Path(SHIPPED_MODEL_PATH).is_file() else None
+
+
+def run_bench(n_frames: int, model: str | None = None, config_path: str | None = None,
+              echo: Callable[[str], None] = click.echo) -> list[Any]:
+    """Time lane perception, the renderer, the run-loop step and (if there is a model) the
+    detector on ``n_frames`` rendered frames; the rows of the table (skipped rows have NaN)."""
+    from selfdrive.app import Pipeline
+    from selfdrive.config import load_config
+    from selfdrive.control.driver import Driver
+    from selfdrive.perception.lane import observe_lane, observe_lane_full_frame
+    from selfdrive.sim.render import Renderer
+    from selfdrive.sim.world import World, default_full_mission_spec
+    from selfdrive.types import Frame
+
+    cfg = load_config(config_path)
+    world = World.from_spec(default_full_mission_spec())
+    renderer = Renderer(world)
+    length = world.route.length_m
+    poses = [world.route.pose_at(length * i / n_frames) for i in range(n_frames)]
+    images: list[Any] = []
+    renderer.render(poses[0], 0.0)
+    rows = [_row("render (simulated camera)",
+                 _timings_ms(lambda p: images.append(renderer.render(p, 0.0)), poses, warm_up=False))]
+    rows.append(_row("lane: strips only", _timings_ms(lambda im: observe_lane(im, cfg.lane), images)))
+    rows.append(_row("lane: full frame", _timings_ms(lambda im: observe_lane_full_frame(im, cfg.lane), images)))
+    pipe = Pipeline(Driver(cfg))
+    frames = [Frame(im, i / 30.0, i) for i, im in enumerate(images)]
+    rows.append(_row("run-loop step (Pipeline.step)",
+                     _timings_ms(lambda f: pipe.step(f, None, 0.0, time.perf_counter), frames)))
+    path = _bench_model(model, cfg)
+    if path is None:
+        echo("detector: skipped (no model; give --model FILE.onnx)")
+        rows.append(_row("detector: no model", []))
+    else:
+        from selfdrive.io.onnx import OnnxDetector
+
+        with OnnxDetector(path, iou=cfg.detector.iou) as det:
+            rows.append(_row(f"detector ({path.name})", _timings_ms(det.detect, images)))
+    return rows
+
+
+def bench_table(rows: list[Any]) -> str:
+    lines = [f"{'what':34s} {'n':>5s} {'median ms':>10s} {'p95 ms':>9s}"]
+    for r in rows:
+        if r.samples == 0:
+            lines.append(f"{r.name:34s} {'-':>5s} {'skipped':>10s} {'-':>9s}")
+        else:
+            lines.append(f"{r.name:34s} {r.samples:5d} {r.median_ms:10.3f} {r.p95_ms:9.3f}")
+    return "\n".join(lines)
+
+
+@click.command()
+@click.option("--frames", "n_frames", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Rendered frames to time each stage on.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the table as a bar chart PNG here.")
+@click.option("--model", default=None, help="ONNX sign model to time (default: the config's or the shipped one).")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="selfdrive config to perceive and drive with.")
+@_handles_errors
+def bench(n_frames: int, plot_path: str | None, model: str | None, config_path: str | None) -> None:
+    """Measure perception, the renderer, the run-loop step and the detector on this machine.
+
+    Prints the median and 95th percentile per stage in milliseconds.
+    """
+    from selfdrive.plots import bench_png
+
+    rows = run_bench(n_frames, model, config_path, echo=lambda s: click.echo(s, err=True))
+    click.echo(bench_table(rows))
+    if plot_path is not None:
+        p = bench_png(rows, plot_path, title=f"selfdrive bench ({n_frames} frames)")
+        click.echo(f"wrote {p}")
+
+
+__all__ = ["bench", "bench_table", "calibrate", "live_view", "parse_region", "parse_view", "run_bench", "view_option",
+           "write_thresholds"]
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(bench())

@@ -1,0 +1,162 @@
+"""``selfdrive calibrate`` and ``selfdrive bench`` end to end with click's CliRunner."""
+
+from __future__ import annotations
+
+import re
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from selfdrive.cli import main
+from selfdrive.cli_tools import live_view, parse_view
+from selfdrive.config import Config, LaneConfig, load_config, load_lab_config
+from selfdrive.errors import ConfigError
+from selfdrive.perception.lane import observe_lane
+from selfdrive.sim.render import Disturbances, Renderer
+from selfdrive.sim.world import World, default_full_mission_spec
+
+ROUTE_S_M = (0.3, 1.1, 2.6, 5.0)
+
+
+@pytest.fixture(scope="module")
+def dim_frames(tmp_path_factory):
+    """A folder of rendered frames under a 0.6 lighting gain (the default limits miss the line)."""
+    world = World.from_spec(default_full_mission_spec())
+    renderer = Renderer(world)
+    folder = tmp_path_factory.mktemp("dim")
+    images = []
+    for i, s in enumerate(ROUTE_S_M):
+        img = renderer.render(world.route.pose_at(s), 0.0, Disturbances(gain=0.6))
+        cv2.imwrite(str(folder / f"frame_{i:03d}.png"), img)
+        images.append(img)
+    return folder, images
+
+
+def _invoke(*args: str):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def _printed_limits(output: str) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    lo = re.search(r"lab_min: \[(\d+), (\d+), (\d+)\]", output)
+    hi = re.search(r"lab_max: \[(\d+), (\d+), (\d+)\]", output)
+    assert lo and hi, output
+    return tuple(map(int, lo.groups())), tuple(map(int, hi.groups()))
+
+
+def test_calibrate_auto_writes_a_lab_config_that_finds_the_line(dim_frames, tmp_path):
+    folder, images = dim_frames
+    out = tmp_path / "lab_config.yaml"
+    result = _invoke("calibrate", str(folder), "--auto", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert re.search(r"quality: score (0\.[89]\d|1\.00)", result.output)
+    lo, hi = _printed_limits(result.output)
+    assert load_lab_config(out, "yellow", "Stereo") == (lo, hi)
+    assert yaml.safe_load(out.read_text())["size"] == {"height": [480], "width": [640]}
+    cfg = LaneConfig(lab_min=lo, lab_max=hi)
+    assert all(s.found for img in images for s in observe_lane(img, cfg).strips)
+
+
+def test_calibrate_keeps_the_other_colours_of_an_existing_lab_config(dim_frames, tmp_path):
+    folder, _ = dim_frames
+    out = tmp_path / "lab_config.yaml"
+    out.write_text(yaml.safe_dump({"lab": {
+        "Stereo": {"red": {"min": [0, 150, 130], "max": [255, 255, 255]},
+                   "yellow": {"min": [1, 2, 3], "max": [4, 5, 6]}},
+        "Mono": {"white": {"min": [193, 0, 0], "max": [255, 255, 255]}},
+    }}))
+    assert _invoke("calibrate", str(folder), "--out", str(out)).exit_code == 0
+    assert load_lab_config(out, "red") == ((0, 150, 130), (255, 255, 255))
+    assert load_lab_config(out, "white", "Mono") == ((193, 0, 0), (255, 255, 255))
+    assert load_lab_config(out, "yellow") != ((1, 2, 3), (4, 5, 6))
+
+
+def test_calibrate_writes_a_selfdrive_config_that_loads(dim_frames, tmp_path):
+    folder, _ = dim_frames
+    out = tmp_path / "selfdrive.yaml"
+    out.write_text(yaml.safe_dump({"steering": {"cruise_speed_mps": 0.12}, "lane": {"blur_sigma": 3.0}}))
+    result = _invoke("calibrate", str(folder), "--format", "selfdrive", "--out", str(out), "--frames", "2")
+    assert result.exit_code == 0, result.output
+    lo, hi = _printed_limits(result.output)
+    cfg = load_config(out)
+    assert (cfg.lane.lab_min, cfg.lane.lab_max) == (lo, hi)
+    assert cfg.steering.cruise_speed_mps == 0.12  # the rest of the file is kept
+
+
+def test_calibrate_with_a_region_uses_the_box(dim_frames, tmp_path):
+    folder, images = dim_frames
+    result = _invoke("calibrate", str(folder), "--frames", "1", "--region", "8,455,20,478")
+    assert result.exit_code == 0, result.output
+    assert "region, 276 px from 1 frames" in result.output
+    lo, hi = _printed_limits(result.output)
+    assert all(s.found for s in observe_lane(images[0], LaneConfig(lab_min=lo, lab_max=hi)).strips)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["calibrate", "/no/such/folder"], "/no/such/folder"),
+    (["calibrate", "{folder}", "--region", "1,2,3"], "--region '1,2,3' must be four integers"),
+    (["calibrate", "{folder}", "--region", "0,0,900,10"], "is not a box inside the 640x480 frame"),
+    (["calibrate", "{folder}", "--auto", "--view", "0"], "--auto is headless"),
+    (["calibrate", "{folder}", "--view", "nope"], "--view: view address 'nope' needs a port"),
+    (["calibrate", "{folder}", "--color", "blue"], "Found no blue line"),
+    (["calibrate", "{folder}", "--out", "{notlab}"], "is not a Hiwonder lab_config.yaml"),
+    (["bench", "--frames", "1", "--model", "/no/model.onnx"], "Model '/no/model.onnx' does not exist"),
+])
+def test_bad_inputs_are_one_line_on_stderr_and_exit_2(dim_frames, tmp_path, args, message):
+    folder, _ = dim_frames
+    notlab = tmp_path / "other.yaml"
+    notlab.write_text("steering: {kp: 1.0}\n")
+    argv = [a.format(folder=folder, notlab=notlab) for a in args]
+    result = CliRunner().invoke(main, argv)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: ") and message in lines[0]
+
+
+def test_bench_prints_a_table_and_writes_a_plot(tmp_path):
+    plot = tmp_path / "bench.png"
+    result = CliRunner().invoke(main, ["bench", "--frames", "3", "--plot", str(plot)])
+    assert result.exit_code == 0, result.output
+    table = result.stdout
+    for name in ("render (simulated camera)", "lane: strips only", "lane: full frame",
+                 "run-loop step (Pipeline.step)"):
+        row = next(line for line in table.splitlines() if line.startswith(name))
+        n, median, p95 = row[len(name):].split()
+        assert int(n) == 3 and 0 < float(median) <= float(p95)
+    img = cv2.imread(str(plot))
+    assert img is not None and img.std() > 0
+
+
+def test_bench_skips_the_detector_row_without_a_model(tmp_path, monkeypatch):
+    import selfdrive.io.onnx as onnx_io
+
+    monkeypatch.setattr(onnx_io, "SHIPPED_MODEL_PATH", tmp_path / "none.onnx")
+    result = CliRunner().invoke(main, ["bench", "--frames", "1"])
+    assert result.exit_code == 0
+    assert "detector: skipped" in result.stderr
+    assert re.search(r"detector: no model\s+-\s+skipped", result.stdout)
+
+
+@pytest.mark.parametrize("text, expected", [(None, None), ("0", ("127.0.0.1", 0)), ("0.0.0.0:8080", ("0.0.0.0", 8080))])
+def test_view_option_text_parses_to_host_and_port(text, expected):
+    assert parse_view(text) == expected
+
+
+def test_live_view_starts_a_server_and_prints_its_address(capsys):
+    with live_view("127.0.0.1:0", Config()) as srv:
+        assert srv is not None and srv.port > 0
+    assert f"live view: http://127.0.0.1:{srv.port}/" in capsys.readouterr().err
+    with live_view(None, Config()) as nothing:
+        assert nothing is None
+    with pytest.raises(ConfigError, match="--view"):
+        with live_view("x:y", Config()):
+            pass
+
+
+def test_the_dim_frames_defeat_the_default_limits(dim_frames):
+    # the folder fixture itself: rendered, dim, and the default limits miss the line in it
+    _, images = dim_frames
+    assert not any(s.found for img in images for s in observe_lane(img, LaneConfig()).strips)
+    assert all(isinstance(img, np.ndarray) and img.shape == (480, 640, 3) for img in images)
