@@ -16,6 +16,16 @@ CLASS_COLORS: dict[str, tuple[int, int, int]] = {
     "green": (60, 255, 60),
     "crosswalk": (255, 255, 255),
 }
+#: BGR per driving mode, for timelines and map trails (readable on white paper and dark mats).
+MODE_COLORS: dict[str, tuple[int, int, int]] = {
+    "lane": (120, 190, 90),
+    "slow": (60, 200, 240),
+    "red_stop": (60, 60, 220),
+    "turn_right": (220, 150, 40),
+    "parking": (200, 90, 200),
+    "parked": (150, 150, 150),
+    "held": (90, 90, 200),
+}
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 

@@ -16,20 +16,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from selfdrive.annotate import CLASS_COLORS
+from selfdrive.annotate import CLASS_COLORS, MODE_COLORS
 from selfdrive.errors import SourceError
 from selfdrive.types import CLASS_NAMES
 
-#: BGR per mode, for the timeline bands.
-MODE_COLORS: dict[str, tuple[int, int, int]] = {
-    "lane": (120, 190, 90),
-    "slow": (60, 200, 240),
-    "red_stop": (60, 60, 220),
-    "turn_right": (220, 150, 40),
-    "parking": (200, 90, 200),
-    "parked": (150, 150, 150),
-    "held": (30, 30, 130),
-}
 _UNKNOWN_MODE = (200, 200, 200)
 # on white paper the crosswalk's white would vanish
 _CLASS_INK = {**CLASS_COLORS, "crosswalk": (110, 110, 110), "green": (40, 170, 40)}

@@ -7,19 +7,9 @@ import math
 import cv2
 import numpy as np
 
+from selfdrive.annotate import MODE_COLORS
 from selfdrive.sim.render import Renderer, texture_matrix
 from selfdrive.sim.world import Pose2D
-
-#: Trail colours (BGR) per mode, so the map shows where the robot slowed, stopped, turned, parked.
-MODE_COLORS: dict[str, tuple[int, int, int]] = {
-    "lane": (0, 220, 0),
-    "slow": (0, 200, 255),
-    "red_stop": (0, 0, 255),
-    "turn_right": (255, 160, 0),
-    "parking": (255, 0, 255),
-    "parked": (255, 0, 255),
-    "held": (128, 128, 128),
-}
 
 
 class MapView:
