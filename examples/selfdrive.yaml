@@ -25,15 +25,9 @@ camera:                         # where the camera sits (for the geometric law; 
 
 steering:
   law: geometric                # geometric (below) or original (the JetAuto program's pixel PID)
-  # geometric: strip centres go onto the ground, a circle is fitted through them, and the robot
-  # steers the path line_offset_m to the right of the line: curvature feed-forward plus a PID
-  # on (lateral error + heading_lookahead_m * heading error)
+  # geometric: strip centres go onto the ground with the camera model and the robot pursues
+  # the path line_offset_m to the right of the line (pure pursuit: exact on straights and arcs)
   line_offset_m: 0.20           # half the lane width: the robot keeps to the lane centre
-  lateral_kp: 15.0              # rad/s per metre
-  lateral_ki: 0.0
-  lateral_kd: 0.0
-  heading_lookahead_m: 0.18
-  curvature_feedforward: 1.0
   # original: a PID on the line's x in the image, and a fixed turn when it sweeps right
   measure: max_x                # the largest strip centre (the original), or: centroid
   kp: 6.4                       # rad/s per frame width of error (0.01 rad/s per px at 640)

@@ -116,19 +116,13 @@ class SteeringConfig:
     ``law: original`` is the JetAuto program's: a PID on the line's pixel position (error in
     frame widths, so ``kp`` 6.4 is its 0.01 rad/s per pixel at 640 px) and a fixed turn rate
     when the line sweeps right. ``law: geometric`` puts the strip centres on the ground with
-    the camera model, fits the line's circle, and steers the path ``line_offset_m`` to its
-    right with curvature feed-forward plus a PID on the look-ahead lateral error.
+    the camera model and pursues the path ``line_offset_m`` to the right of the line (pure
+    pursuit: exact on straights and arcs, so no steady-state error in curves).
     """
 
     law: str = "geometric"
     #: Geometric law: the robot's path runs this far to the right of the line.
     line_offset_m: float = field(default=0.20, metadata=_rng(-2.0, 2.0))
-    #: Geometric law: PID on (lateral error + lookahead * heading error), rad/s per metre.
-    lateral_kp: float = field(default=15.0, metadata=_rng(0.0, None))
-    lateral_ki: float = field(default=0.0, metadata=_rng(0.0, None))
-    lateral_kd: float = field(default=0.0, metadata=_rng(0.0, None))
-    heading_lookahead_m: float = field(default=0.18, metadata=_rng(0.0, 5.0))
-    curvature_feedforward: float = field(default=1.0, metadata=_rng(0.0, 2.0))
     #: Which lane measurement the PID acts on: ``max_x`` (the original) or ``centroid``.
     measure: str = "max_x"
     kp: float = field(default=6.4, metadata=_rng(0.0, None))

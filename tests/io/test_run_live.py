@@ -105,14 +105,14 @@ def test_a_frozen_camera_gets_the_robot_stopped_by_the_watchdog():
     source = ListSource(5, freeze=True)
     stop = threading.Event()
     done: list = []
-    t = threading.Thread(target=lambda: done.append(run_live(source, chassis, Driver(), stop=stop)))
+    t = threading.Thread(target=lambda: done.append(run_live(source, chassis, Driver(), stop=stop, pace=True)))
     t.start()
     try:
-        assert chassis.got_stop_after_motion.wait(5.0), "no zero command after the frames stopped"
+        assert chassis.got_stop_after_motion.wait(5.0), f"no zero command after the frames stopped: {chassis.log}"
         moving = [ts for ts, c in chassis.log if not c.is_zero()]
         first_stop = next(ts for ts, c in chassis.log if c.is_zero() and ts > moving[-1])
         # the watchdog, not the loop's exit, sent it: the loop is still waiting for frames
-        assert t.is_alive()
+        assert t.is_alive(), done
         assert first_stop > moving[-1]
     finally:
         stop.set()

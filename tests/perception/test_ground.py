@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from selfdrive.config import CameraConfig
-from selfdrive.perception.ground import LinePose, ground_to_pixel, line_pose, pixel_to_ground
+from selfdrive.perception.ground import ground_to_pixel, pixel_to_ground, pursuit_curvature
 
 CAM = CameraConfig()
 
@@ -43,55 +43,47 @@ def test_the_bottom_row_distance_matches_the_pinhole_formula():
     assert x == pytest.approx(expect, rel=1e-9)
 
 
-def _circle_points(kappa_line: float, line_lat_m: float, xs=(0.4, 0.5, 0.6)):
+def _circle_points(kappa_line: float, line_lat_m: float, xs=(0.32, 0.37, 0.44)):
     """Points of a line circle tangent to the robot's heading, passing ``line_lat_m`` to its left."""
     r = 1.0 / kappa_line
     cy = line_lat_m + r  # centre straight to the side of the line point beside the robot
-    pts = []
-    for x in xs:
-        y = cy - math.copysign(math.sqrt(r * r - x * x), r)
-        pts.append((x, y))
-    return pts
+    return [(x, cy - math.copysign(math.sqrt(r * r - x * x), r)) for x in xs]
+
+
+W3 = (0.7, 0.2, 0.1)
+
+
+@pytest.mark.parametrize("radius_m", [0.7, 1.0, -0.7, -1.2, -0.55])  # + = left bend of the line
+def test_a_robot_centred_on_an_arc_is_commanded_the_arc_of_its_path(radius_m):
+    kappa, _ = pursuit_curvature(_circle_points(1.0 / radius_m, 0.2), W3, 0.2)
+    # the path runs 0.2 m right of the line: outside a left bend, inside a right one
+    assert kappa == pytest.approx(1.0 / (radius_m + 0.2), rel=0.02)
+
+
+def test_a_robot_centred_on_a_straight_goes_straight():
+    kappa, lateral = pursuit_curvature([(0.37, 0.2), (0.44, 0.2)], (0.2, 0.1), 0.2)
+    assert kappa == pytest.approx(0.0, abs=1e-12)
+    assert lateral == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize(
-    "points, offset, lateral, heading",
+    "line_y_m, sign",
     [
-        ([(0.4, 0.2), (0.5, 0.2), (0.6, 0.2)], 0.2, 0.0, 0.0),  # centred on a straight
-        ([(0.4, 0.25), (0.6, 0.25)], 0.2, -0.05, 0.0),  # 5 cm right of the path
-        ([(0.5, 0.15)], 0.2, 0.05, 0.0),  # 5 cm left of the path
+        (0.25, +1),  # the line is farther left than it should be: the robot is right of the path
+        (0.15, -1),  # the line is too close: the robot is left of the path, turn right
     ],
 )
-def test_straight_lines_give_the_lateral_error_directly(points, offset, lateral, heading):
-    pose = line_pose(points, offset)
-    assert pose.lateral_error_m == pytest.approx(lateral, abs=1e-9)
-    assert pose.heading_error_rad == pytest.approx(heading, abs=1e-9)
-    assert pose.path_curvature_1pm == 0.0
+def test_an_offset_robot_steers_back_to_the_path(line_y_m, sign):
+    kappa, _ = pursuit_curvature([(0.37, line_y_m), (0.44, line_y_m)], (0.2, 0.1), 0.2)
+    assert math.copysign(1.0, kappa) == sign
 
 
-def test_a_line_angled_left_means_the_robot_points_right_of_the_path():
+def test_a_robot_pointing_right_of_the_line_turns_left():
     th = math.radians(10)
-    pts = [(x, 0.2 + x * math.tan(th)) for x in (0.4, 0.5, 0.6)]
-    pose = line_pose(pts, 0.2)
-    assert pose.heading_error_rad == pytest.approx(-th, abs=1e-9)
+    pts = [(x, 0.2 + x * math.tan(th)) for x in (0.32, 0.37, 0.44)]
+    kappa, _ = pursuit_curvature(pts, W3, 0.2)
+    assert kappa > 0
 
 
-@pytest.mark.parametrize("radius_m", [0.7, 1.0, -0.7, -1.2])  # + = left bend of the line
-def test_a_robot_centred_on_an_arc_has_no_error_and_the_path_curvature(radius_m):
-    pts = _circle_points(1.0 / radius_m, 0.2)
-    pose = line_pose(pts, 0.2)
-    assert pose.lateral_error_m == pytest.approx(0.0, abs=1e-9)
-    assert pose.heading_error_rad == pytest.approx(0.0, abs=1e-9)
-    # the path runs 0.2 m right of the line: outside a left bend, inside a right one
-    assert pose.path_curvature_1pm == pytest.approx(1.0 / (radius_m + 0.2), rel=1e-9)
-
-
-def test_no_points_means_no_pose():
-    assert line_pose([], 0.2) is None
-
-
-def test_line_pose_is_a_frozen_value():
-    pose = line_pose([(0.5, 0.2)], 0.2)
-    assert isinstance(pose, LinePose)
-    with pytest.raises(AttributeError):
-        pose.points = 3  # type: ignore[misc]
+def test_no_points_means_no_command():
+    assert pursuit_curvature([], [], 0.2) is None

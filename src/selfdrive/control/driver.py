@@ -17,7 +17,7 @@ from selfdrive.control.kinematics import limit_twist
 from selfdrive.control.pid import PidGains, PidOutput, PidState, pid_step
 from selfdrive.control.signs import Debounce, Mode, SignCues, Transition, cues_from_detections
 from selfdrive.errors import ConfigError
-from selfdrive.perception.ground import line_pose, strips_to_ground
+from selfdrive.perception.ground import pursuit_curvature, strips_to_ground
 from selfdrive.types import STOP, Detection, LaneObservation, Twist
 
 
@@ -89,14 +89,6 @@ class Driver:
             kp=st.kp,
             ki=st.ki,
             kd=st.kd,
-            out_min=-st.wz_limit_radps,
-            out_max=st.wz_limit_radps,
-            stale_s=st.stale_s,
-        )
-        self.lateral_gains = PidGains(
-            kp=st.lateral_kp,
-            ki=st.lateral_ki,
-            kd=st.lateral_kd,
             out_min=-st.wz_limit_radps,
             out_max=st.wz_limit_radps,
             stale_s=st.stale_s,
@@ -297,17 +289,13 @@ class Driver:
     def _follow_geometric(
         self, state: DriveState, lane: LaneObservation, speed_mps: float, t_s: float
     ) -> tuple[DriveState, Twist, PidOutput | None, float | None, str]:
-        """Steer the path ``line_offset_m`` right of the line: curvature feed-forward plus a
-        PID on the look-ahead lateral error (lateral error + lookahead * heading error)."""
+        """Pure pursuit of the path ``line_offset_m`` to the right of the line seen in the strips."""
         st = self.cfg.steering
-        pts = strips_to_ground(lane.strips, self.cfg.camera, lane.width_px, lane.height_px)
-        pose = line_pose(pts, st.line_offset_m)
-        if pose is None:
+        seen = strips_to_ground(lane.strips, self.cfg.camera, lane.width_px, lane.height_px, with_weights=True)
+        pp = pursuit_curvature([p for p, _ in seen], [w for _, w in seen], st.line_offset_m)
+        if pp is None:
             state = dataclasses.replace(state, pid=PidState())
             return state, Twist(speed_mps, 0.0, state.last_cmd.wz_radps), None, None, "line lost: coasting"
-        err_m = pose.lateral_error_m + st.heading_lookahead_m * math.sin(pose.heading_error_rad)
-        pid, out = pid_step(self.lateral_gains, state.pid, 0.0, err_m, t_s)
-        ff = st.curvature_feedforward * speed_mps * pose.path_curvature_1pm
-        wz = min(max(ff + out.output, -st.wz_limit_radps), st.wz_limit_radps)
-        state = dataclasses.replace(state, pid=pid)
-        return state, Twist(speed_mps, 0.0, wz), out, err_m, "lane keeping"
+        kappa, _ = pp
+        wz = min(max(speed_mps * kappa, -st.wz_limit_radps), st.wz_limit_radps)
+        return state, Twist(speed_mps, 0.0, wz), None, kappa, "lane keeping"

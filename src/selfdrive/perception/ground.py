@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from selfdrive.config import CameraConfig
 from selfdrive.types import StripResult
@@ -48,75 +47,9 @@ def ground_to_pixel(
     return width_px / 2.0 + f * xc / z, height_px / 2.0 + f * yc / z
 
 
-@dataclass(frozen=True, slots=True)
-class LinePose:
-    """The desired path (the line shifted ``offset`` to its right) relative to the robot.
-
-    ``lateral_error_m`` is positive when the robot is left of the path, ``heading_error_rad``
-    positive when the robot points left of the path's direction, ``path_curvature_1pm`` the
-    path's signed curvature (positive = it bends left). ``points`` is how many strips saw it.
-    """
-
-    lateral_error_m: float
-    heading_error_rad: float
-    path_curvature_1pm: float
-    points: int
-
-
-def _menger_curvature(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
-    """Signed curvature of the circle through three points (positive = turning left from a to c)."""
-    cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-    ab = math.dist(a, b)
-    bc = math.dist(b, c)
-    ca = math.dist(c, a)
-    denom = ab * bc * ca
-    return 0.0 if denom < 1e-12 else 2.0 * cross / denom
-
-
-def line_pose(
-    points_m: Sequence[tuple[float, float]], offset_m: float, max_curvature_1pm: float = 5.0
-) -> LinePose | None:
-    """Where the robot is relative to the path ``offset_m`` to the right of a line seen at ``points_m``.
-
-    Three points give a circle (exact on arcs and straights alike); two give a straight line;
-    one gives a straight line parallel to the robot.
-    """
-    pts = sorted(points_m)  # nearest first
-    n = len(pts)
-    if n == 0:
-        return None
-    kappa = 0.0
-    if n >= 3:
-        kappa = _menger_curvature(pts[0], pts[n // 2], pts[-1])
-        kappa = max(-max_curvature_1pm, min(max_curvature_1pm, kappa))
-    if abs(kappa) < 1e-3:
-        if n >= 2:
-            (x0, y0), (x1, y1) = pts[0], pts[-1]
-            theta = math.atan2(y1 - y0, x1 - x0)
-        else:
-            (x0, y0), theta = pts[0], 0.0
-        # the line through (x0, y0) at heading theta; its lateral offset where it passes the robot
-        dist_left = (y0 * math.cos(theta) - x0 * math.sin(theta))  # signed distance of the robot to the line
-        return LinePose(offset_m - dist_left, -theta, 0.0, n)
-    a, b, c = pts[0], pts[n // 2], pts[-1]
-    # circumcentre of the three points
-    d = 2.0 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
-    a2, b2, c2 = a[0] ** 2 + a[1] ** 2, b[0] ** 2 + b[1] ** 2, c[0] ** 2 + c[1] ** 2
-    cx = (a2 * (b[1] - c[1]) + b2 * (c[1] - a[1]) + c2 * (a[1] - b[1])) / d
-    cy = (a2 * (c[0] - b[0]) + b2 * (a[0] - c[0]) + c2 * (b[0] - a[0])) / d
-    s = 1.0 if kappa > 0 else -1.0
-    radius = 1.0 / abs(kappa)
-    path_r = max(1e-3, radius + s * offset_m)  # the path runs outside a left bend, inside a right one
-    dc = math.hypot(cx, cy)
-    lateral = s * (path_r - dc)
-    rx, ry = -cx / dc, -cy / dc  # unit vector from the centre to the robot
-    tx, ty = (-ry, rx) if s > 0 else (ry, -rx)  # path direction at the point nearest the robot
-    return LinePose(lateral, -math.atan2(ty, tx), s / path_r, n)
-
-
 def strips_to_ground(
-    strips: Sequence[StripResult], cam: CameraConfig, width_px: int, height_px: int
-) -> list[tuple[float, float]]:
+    strips: Sequence[StripResult], cam: CameraConfig, width_px: int, height_px: int, with_weights: bool = False
+) -> list:
     """Ground points (x forward, y left) of the strip centres that found the line.
 
     Blobs cut by a strip's side are left out while an uncut one exists: their centre lies
@@ -128,5 +61,38 @@ def strips_to_ground(
         if s.found:
             g = pixel_to_ground(s.center_x_px, s.center_y_px, cam, width_px, height_px)
             if g is not None:
-                out.append(g)
+                out.append((g, s.weight) if with_weights else g)
     return out
+
+
+def pursuit_curvature(
+    points_m: Sequence[tuple[float, float]], weights: Sequence[float], offset_m: float
+) -> tuple[float, float] | None:
+    """Pure pursuit of the path ``offset_m`` to the right of a line seen at ``points_m``.
+
+    Each line point is moved ``offset_m`` along the right normal of the line's direction
+    there (the chord through its neighbours) onto the path; the arc from the robot, tangent to its
+    heading, through that path point has curvature ``2 y / (x² + y²)``. On a straight or a
+    circular path a robot on the path gets exactly the path's curvature back, so there is no
+    steady-state error in curves. Returns (weighted mean curvature 1/m, mean lateral offset
+    of the path points m), or None without points.
+    """
+    pairs = sorted(zip(points_m, weights), key=lambda pw: pw[0][0])  # nearest first
+    if not pairs:
+        return None
+    pts = [p for p, _ in pairs]
+    k_sum = w_sum = y_sum = 0.0
+    for i, ((x, y), w) in enumerate(pairs):
+        # the line's direction here: from the neighbouring points (a chord centred on this one)
+        a, b = pts[max(0, i - 1)], pts[min(len(pts) - 1, i + 1)]
+        theta = math.atan2(b[1] - a[1], b[0] - a[0]) if len(pts) >= 2 else 0.0
+        px, py = x + offset_m * math.sin(theta), y - offset_m * math.cos(theta)  # right normal
+        d2 = px * px + py * py
+        if d2 < 1e-6:
+            continue
+        k_sum += w * 2.0 * py / d2
+        y_sum += w * py
+        w_sum += w
+    if w_sum <= 0.0:
+        return None
+    return k_sum / w_sum, y_sum / w_sum
