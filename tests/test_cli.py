@@ -125,10 +125,3 @@ def test_replay_of_an_unreadable_clip_exits_2(tmp_path):
     assert result.exit_code == 2
     assert "Error:" in result.stderr
     assert "Traceback" not in result.output
-
-
-@pytest.mark.parametrize("name", ["detect"])
-def test_unbuilt_commands_say_so_and_fail(name):
-    result = CliRunner().invoke(main, [name])
-    assert result.exit_code != 0
-    assert "not available yet" in result.stderr

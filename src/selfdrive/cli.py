@@ -13,6 +13,7 @@ import click
 
 from selfdrive.cli_tools import view_option
 from selfdrive.errors import LoopFault, SelfdriveError, SourceError
+from selfdrive.types import CLASS_NAMES
 
 #: Exit code for usage and input errors (bad config, missing file, unknown URI, ...).
 EXIT_INPUT = 2
@@ -80,11 +81,13 @@ def main() -> None:
 @click.option("--fps", type=click.FloatRange(min=0.1), default=None,
               help="Frame rate for an image folder without timestamps.")
 @click.option("--video/--no-video", default=True, show_default=True, help="Write annotated.mp4.")
+@click.option("--detector", "detector_spec", default=None,
+              help="An ONNX model (YOLOv5 or YOLOv8 export), or 'none'. Default: the shipped model.")
 @view_option
 @handles_errors
 def replay(
     clip: str, out_dir: str, config_path: str | None, max_frames: int | None, fps: float | None, video: bool,
-    view: str | None,
+    detector_spec: str | None, view: str | None,
 ) -> None:
     """Drive a recorded CLIP (a video file or a folder of images) through the pipeline.
 
@@ -105,6 +108,7 @@ def replay(
     driver = Driver(cfg)
     if not Path(clip).exists():
         raise SourceError(f"Clip '{clip}' does not exist. Give a video file or a folder of images.")
+    detector = _open_detector(detector_spec, cfg)
     opts = {"fps": fps} if fps is not None else {}
     out = Path(out_dir)
     with open_source(clip, **opts) as source, NullChassis() as chassis:
@@ -123,7 +127,7 @@ def replay(
                 sinks.append(lambda rec: bar.update(1))
                 if viewer is not None:
                     sinks.append(viewer.sink)
-                summary = run_loop(source, chassis, driver, sinks=sinks, max_frames=max_frames,
+                summary = run_loop(source, chassis, driver, detector=detector, sinks=sinks, max_frames=max_frames,
                                    controls=viewer.controls if viewer is not None else None)
     (out / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
     summary_png(read_telemetry(out / "telemetry.jsonl"), out / "summary.png", title=f"replay {Path(clip).name}")
@@ -144,7 +148,7 @@ def _print_summary(summary: Any, out: Path | None) -> None:
         click.echo(f"wrote {out}/")
 
 
-def _open_detector(spec: str | None, cfg: Any) -> Any:
+def _open_detector(spec: str | None, cfg: Any, providers: str | None = None) -> Any:
     """``none`` -> no detector; a path -> that ONNX model; default -> the shipped model if any."""
     if spec is not None and spec.lower() == "none":
         return None
@@ -159,8 +163,8 @@ def _open_detector(spec: str | None, cfg: Any) -> Any:
             click.echo("note: no sign model is shipped yet; driving with lane keeping only.", err=True)
             return None
         path = str(shipped)
-    conf = {name: cfg.signs.confidence.of(name) for name in ("go", "right", "park", "red", "green", "crosswalk")}
-    return onnx_io.OnnxDetector(path, conf=min(conf.values()), iou=cfg.detector.iou)
+    conf = {name: cfg.signs.confidence.of(name) for name in CLASS_NAMES}
+    return onnx_io.OnnxDetector(path, conf=conf, iou=cfg.detector.iou, providers=providers)
 
 
 @main.command()
@@ -400,10 +404,63 @@ def _sim(scenario_name: str, run_all: bool, detector_spec: str, out: Path, seed:
         sys.exit(1)
 
 
-@main.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def detect() -> None:
-    """Run the sign detector on images, folders or a video (not available yet)."""
-    _not_yet("detect", "the sign detector issue")
+@main.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("--model", "model_path", default=None,
+              help="An ONNX model (YOLOv5 or YOLOv8 export). Default: the shipped one.")
+@click.option("--conf", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
+              help="Smallest score to report.")
+@click.option("--iou", type=click.FloatRange(0.0, 1.0), default=0.4, show_default=True, help="NMS IoU per class.")
+@click.option("--providers", default=None, help="onnxruntime providers, e.g. cuda,cpu (default cpu).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Write annotated images here.")
+@handles_errors
+def detect(inputs: tuple[str, ...], model_path: str | None, conf: float, iou: float, providers: str | None,
+           out_dir: str | None) -> None:
+    """Run the sign detector on images, folders of images or videos.
+
+    Prints one JSON line per detection: source, frame, class_name, score, box [x1, y1, x2, y2]
+    in the image's pixels. With --out, writes each image annotated.
+    """
+    import cv2
+
+    from selfdrive.annotate import annotate
+    from selfdrive.io import onnx as onnx_io
+
+    path = model_path or str(onnx_io.SHIPPED_MODEL_PATH)
+    detector = onnx_io.OnnxDetector(path, conf=conf, iou=iou, providers=providers)
+    out = Path(out_dir) if out_dir else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    for item in inputs:
+        p = Path(item)
+        if not p.exists():
+            raise SourceError(f"Input '{item}' does not exist; give images, folders of images or videos.")
+        single = p.is_file() and p.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp")
+        for index, image in _images_of(p, single):
+            dets = detector.detect(image)
+            for d in dets:
+                click.echo(json.dumps({"source": item, "frame": index, **d.as_dict()}))
+            if out is not None:
+                name = f"{p.stem}.jpg" if single else f"{p.stem}_{index:06d}.jpg"
+                cv2.imwrite(str(out / name), annotate(image, detections=dets))
+
+
+def _images_of(p: Path, single: bool) -> Any:
+    """(frame index, BGR image) of one image file, or streamed from a folder or video."""
+    import cv2
+
+    from selfdrive.io.registry import open_source
+
+    if single:
+        image = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if image is None:
+            raise SourceError(f"Image '{p}' cannot be read; is it an image file?")
+        yield 0, image
+        return
+    with open_source(str(p)) as source:
+        for f in source:
+            yield f.index, f.image
 
 
 def _register_tools() -> None:
