@@ -346,8 +346,8 @@ def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video
               help="A built-in scenario name or a scenario YAML file.")
 @click.option("--all", "run_all", is_flag=True, help="Run every built-in scenario and print a table.")
 @click.option("--list", "list_only", is_flag=True, help="List the built-in scenarios and exit.")
-@click.option("--detector", "detector_spec", default="oracle", show_default=True,
-              help="oracle (ground truth), onnx (the shipped model) or a model path.")
+@click.option("--detector", "detector_spec", default="onnx", show_default=True,
+              help="onnx (the shipped sign model), oracle (the simulator's ground truth) or a model path.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="selfdrive-sim", show_default=True,
               help="Folder for report.json, run.mp4 and trajectory.png.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random choice.")

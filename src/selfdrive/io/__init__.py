@@ -26,6 +26,7 @@ _LAZY = {
     "VideoFileSource": "selfdrive.io.sources",
     "ImageFolderSource": "selfdrive.io.sources",
     "CameraSource": "selfdrive.io.sources",
+    "OnnxDetector": "selfdrive.io.onnx",
 }
 
 __all__ = [

@@ -1,0 +1,6 @@
+"""Training tools for the sign detector: dataset generator, SignNet, training, export, evaluation.
+
+Importing this package loads nothing heavy. ``dataset`` and ``evaluate`` need only numpy,
+OpenCV and the simulator; ``model``, ``train`` and ``export`` need PyTorch (the ``train``
+extra) and import it when they are imported.
+"""
