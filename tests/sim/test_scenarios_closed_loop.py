@@ -47,3 +47,18 @@ def test_the_same_seed_gives_the_same_run():
     b, _ = run_scenario(sc, seed=3)
     assert a.metrics["rms_lateral_error_m"] == b.metrics["rms_lateral_error_m"]
     assert a.events == b.events
+
+
+@pytest.mark.parametrize("name", ["full-mission", "full-mission-noise", "full-mission-differential"])
+def test_the_shipped_sign_model_drives_the_mission_with_the_oracles_thresholds(name):
+    from selfdrive.io.onnx import OnnxDetector
+
+    sc = load_scenario(name)
+    cfg = sc.build_config()
+    conf = {c: cfg.signs.confidence.of(c) for c in ("go", "right", "park", "red", "green", "crosswalk")}
+    report, _ = run_scenario(sc, seed=0, detector=OnnxDetector(conf=conf, iou=cfg.detector.iou), config=cfg)
+    assert report.success, report.failures
+    kinds = [e["kind"] for e in report.events]
+    for kind in ("red_stop", "green_go", "right_turn", "right_turn_done", "parked"):
+        assert kind in kinds
+    assert report.park["inside"] is True
