@@ -49,15 +49,14 @@ def _not_yet(name: str, issue: str) -> None:
 
 
 def _frame_total(source: Any) -> int | None:
-    for attr in ("frame_count",):
-        n = getattr(source, attr, None)
-        if isinstance(n, int) and n > 0:
-            return n
-    try:
-        n = len(source)
-    except TypeError:
-        return None
-    return n if n > 0 else None
+    """How many frames a recording holds (for the progress bar), if it can tell."""
+    n = getattr(source, "frame_count", None)
+    if n is None:
+        try:
+            n = len(source)
+        except TypeError:
+            return None
+    return n if isinstance(n, int) and n > 0 else None
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

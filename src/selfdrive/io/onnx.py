@@ -15,12 +15,12 @@ import os
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from types import TracebackType
 
 import cv2
 import numpy as np
 
 from selfdrive.errors import DetectorError
+from selfdrive.io.base import Closing
 from selfdrive.perception.yolo import (
     Confidence,
     Layout,
@@ -132,7 +132,7 @@ def _static_dim(dim: object) -> int | None:
     return int(dim) if isinstance(dim, int) and dim > 0 else None
 
 
-class OnnxDetector:
+class OnnxDetector(Closing):
     """A YOLO detector running an ONNX model on onnxruntime.
 
     ``conf`` is one threshold or a ``{class_name: threshold}`` map (with an optional
@@ -328,17 +328,6 @@ class OnnxDetector:
 
     def close(self) -> None:
         self._session = None  # type: ignore[assignment]
-
-    def __enter__(self) -> OnnxDetector:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         w_px, h_px = self.input_size_px
