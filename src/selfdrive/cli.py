@@ -398,7 +398,7 @@ def _sim(scenario_name: str, run_all: bool, detector_spec: str, out: Path, seed:
     report = _run_one_scenario(scenario_name, detector_spec, out, seed, video, config_path, viewer=viewer)
     for line in summary_lines(report):
         click.echo(line)
-    click.echo(f"wrote {out}/report.json" + (", run.mp4" if video else "") + ", trajectory.png")
+    click.echo(f"wrote {out}/report.json" + (", run.mp4" if video else "") + ", trajectory.png, summary.png")
     if not report.success:
         sys.exit(1)
 

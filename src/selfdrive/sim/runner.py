@@ -420,7 +420,8 @@ def run_scenario(
         det_name = detector
     else:
         det = detector
-        det_name = type(detector).__name__
+        path = getattr(detector, "path", None)
+        det_name = f"onnx:{path.name}" if path is not None else type(detector).__name__
     all_sinks = [session.observe, *sinks]
     if session_hook is not None:
         all_sinks.extend(session_hook(session))
