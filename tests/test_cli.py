@@ -125,3 +125,25 @@ def test_replay_of_an_unreadable_clip_exits_2(tmp_path):
     assert result.exit_code == 2
     assert "Error:" in result.stderr
     assert "Traceback" not in result.output
+
+
+def test_a_paced_run_holds_each_frame_until_its_time(clip):
+    """run_loop's pace: with a clock that only moves when the loop sleeps, the loop sleeps
+    exactly until each frame's time (12 frames at 20 fps: the last is due at 0.55 s)."""
+    from selfdrive.app import run_loop
+    from selfdrive.control.driver import Driver
+    from selfdrive.io.chassis import NullChassis
+    from selfdrive.io.registry import open_source
+
+    now = [0.0]
+    sleeps: list[float] = []
+
+    def sleep(s: float) -> None:
+        sleeps.append(s)
+        now[0] += s
+
+    with open_source(str(clip)) as source, NullChassis() as chassis:
+        summary = run_loop(source, chassis, Driver(), pace=True, clock=lambda: now[0], sleep=sleep)
+    assert summary.frames == 12
+    assert len(sleeps) == 11  # every frame after the first waited for its turn
+    assert sum(sleeps) == pytest.approx(11 / 20.0, abs=1e-3)

@@ -187,11 +187,15 @@ def run_loop(
     expect_size: tuple[int, int] | None = None,
     extra: Callable[[Frame], dict] | None = None,
     controls: Callable[[Pipeline, float], None] | None = None,
+    pace: bool = False,
     clock: Callable[[], float] = time.perf_counter,
+    sleep: Callable[[float], None] = time.sleep,
 ) -> RunSummary:
     """Drive every frame of ``source`` in order until it ends, ``max_frames`` or ``duration_s``.
 
     ``controls`` is called once per frame with the pipeline (the live view's stop button).
+    ``pace`` holds each frame until its own time has come on the wall clock (for a person
+    watching); otherwise frames go as fast as they can be processed.
 
     Detection runs synchronously on every frame (deterministic: replay and the simulator use
     this loop). A non-finite command is replaced by a stop and the robot held. The chassis
@@ -218,6 +222,11 @@ def run_loop(
             if duration_s is not None and pipe.first_t_s is not None and frame.t_s - pipe.first_t_s >= duration_s:
                 stopped_by = "duration"
                 break
+            if pace and pipe.first_t_s is not None:
+                ahead_s = (frame.t_s - pipe.first_t_s) - (clock() - wall0)
+                if ahead_s > 0:
+                    sleep(ahead_s)
+                t0 = clock()
             dets = detector.detect(frame.image) if detector is not None else None
             if controls is not None:
                 controls(pipe, frame.t_s)

@@ -127,7 +127,8 @@ def replay(
                 if viewer is not None:
                     sinks.append(viewer.sink)
                 summary = run_loop(source, chassis, driver, detector=detector, sinks=sinks, max_frames=max_frames,
-                                   controls=viewer.controls if viewer is not None else None)
+                                   controls=viewer.controls if viewer is not None else None,
+                                   pace=viewer is not None)  # someone is watching: at the clip's rate
     (out / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
     summary_png(read_telemetry(out / "telemetry.jsonl"), out / "summary.png", title=f"replay {Path(clip).name}")
     _print_summary(summary, out)
@@ -332,7 +333,8 @@ def _run_one_scenario(name: str, detector_spec: str, out: Path, seed: int, video
         if viewer is not None:
             sinks.append(viewer.sink)
         report, session = run_scenario(scenario, seed=seed, detector=detector, config=cfg, sinks=sinks,
-                                       session_hook=hook, controls=viewer.controls if viewer else None)
+                                       session_hook=hook, controls=viewer.controls if viewer else None,
+                                       pace=viewer is not None)  # someone is watching: real time
     for v in video_sink:
         v.close()
     write_outputs(report, session, out)

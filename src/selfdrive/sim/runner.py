@@ -404,6 +404,7 @@ def run_scenario(
     sinks: Iterable[Callable[[StepRecord], None]] = (),
     session_hook: Callable[[SimSession], Iterable[Callable[[StepRecord], None]]] | None = None,
     controls: Callable | None = None,
+    pace: bool = False,
 ) -> tuple[SimReport, SimSession]:
     """Drive ``scenario`` closed-loop with the core and score it.
 
@@ -426,7 +427,7 @@ def run_scenario(
     if session_hook is not None:
         all_sinks.extend(session_hook(session))
     wall0 = time.perf_counter()
-    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls)
+    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace)
     wall = time.perf_counter() - wall0
     metrics, park, failures = score(session, scenario, summary.transitions)
     sim_t = session.samples[-1].t_s if session.samples else 0.0
