@@ -19,7 +19,7 @@ import numpy as np
 from selfdrive.control.driver import Driver, DriveState, StepDebug
 from selfdrive.control.signs import Transition
 from selfdrive.errors import LoopFault, SelfdriveError, SourceError
-from selfdrive.io.base import Chassis, Detector, FrameSource
+from selfdrive.io.base import Chassis, Detector, FrameSource, check_frame_image
 from selfdrive.perception.lane import observe_lane
 from selfdrive.types import STOP, Detection, Frame, LaneObservation, Twist
 
@@ -99,13 +99,8 @@ class RunSummary:
 
 
 def check_frame(frame: Frame, expect_size: tuple[int, int] | None) -> None:
-    img = frame.image
-    if not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
-        shape = getattr(img, "shape", None)
-        raise SourceError(
-            f"Frame {frame.index} has shape {shape} and type {getattr(img, 'dtype', type(img))}; "
-            "selfdrive needs 8-bit BGR colour frames (HxWx3 uint8)."
-        )
+    """A frame the loop can use: BGR uint8 (the adapters' own check), of the run's size."""
+    check_frame_image(frame.image, f"frame {frame.index}")
     if expect_size is not None and frame.size_px != tuple(expect_size):
         w, h = frame.size_px
         raise SourceError(

@@ -153,3 +153,16 @@ def test_selfdrive_sim_lists_the_scenarios():
     result = CliRunner().invoke(main, ["sim", "--list"])
     assert result.exit_code == 0
     assert all(name in result.output for name in REQUIRED)
+
+
+def test_the_cores_camera_defaults_are_the_simulated_cameras():
+    """config.CameraConfig (the core may not import the simulator) must describe the same camera
+    the simulator renders with, or the geometric law would drive from a wrong model."""
+    import dataclasses
+
+    from selfdrive.config import CameraConfig
+    from selfdrive.sim.camera import CameraSpec
+
+    core, sim = CameraConfig(), CameraSpec()
+    for f in dataclasses.fields(CameraConfig):
+        assert getattr(core, f.name) == pytest.approx(getattr(sim, f.name)), f.name

@@ -36,6 +36,7 @@ import yaml
 
 from selfdrive.config import Config, build_dataclass, config_from_dict
 from selfdrive.errors import ConfigError
+from selfdrive.sim.camera import CameraSpec
 from selfdrive.sim.world import World, default_full_mission_spec
 
 
@@ -64,14 +65,18 @@ class VehicleCfg:
     delay_s: float = 0.0
 
 
+#: The simulated camera's defaults, taken from the camera model itself so they cannot drift.
+_CAMERA_DEFAULTS = {f.name: f.default for f in dataclasses.fields(CameraSpec)}
+
+
 @dataclass(frozen=True, slots=True)
 class CameraCfg:
-    width_px: int = 640
-    height_px: int = 480
-    hfov_deg: float = 66.0
-    height_m: float = 0.25
-    pitch_deg: float = 24.52
-    forward_m: float = 0.10
+    width_px: int = _CAMERA_DEFAULTS["width_px"]
+    height_px: int = _CAMERA_DEFAULTS["height_px"]
+    hfov_deg: float = _CAMERA_DEFAULTS["hfov_deg"]
+    height_m: float = _CAMERA_DEFAULTS["height_m"]
+    pitch_deg: float = _CAMERA_DEFAULTS["pitch_deg"]
+    forward_m: float = _CAMERA_DEFAULTS["forward_m"]
     #: The image delivered at t shows the world at t - latency_s.
     latency_s: float = 0.0
 
