@@ -249,6 +249,37 @@ class SignsConfig:
     """The sign and light state machine. Sizes are fractions of the frame; times are seconds."""
 
     confidence: ClassConfidence = field(default_factory=ClassConfidence)
+    #: How the robot reacts to signs: ``seen`` acts on what the camera sees, measured on the
+    #: ground (docs/architecture.md, "Sign reactions"); ``original`` is the JetAuto program's
+    #: (box sizes, a pixel band, a fixed park); ``auto`` is ``original`` with the original
+    #: lane law and ``seen`` otherwise.
+    reactions: str = "auto"
+    #: Height of the bottom of a sign's face above the ground (the simulated signs'; measure
+    #: yours): a sign's box bottom is put on the ground at this height.
+    face_bottom_m: float = field(default=0.06, metadata=_rng(0.0, 2.0))
+    #: A cue counts once seen in this many frames over this long, its sightings within
+    #: ``cue_spread_m`` (median distance from their median) ...
+    cue_hits: int = field(default=4, metadata=_rng(1, 1000))
+    cue_confirm_s: float = field(default=0.2, metadata=_rng(0.0, 60.0))
+    cue_spread_m: float = field(default=0.05, metadata=_rng(0.0, 5.0, lo_open=True))
+    #: ... a sighting farther than this from every landmark of its class starts a new one ...
+    cue_gate_m: float = field(default=0.25, metadata=_rng(0.0, 5.0, lo_open=True))
+    #: ... and one not confirmed is forgotten after this long unseen.
+    cue_forget_s: float = field(default=1.5, metadata=_rng(0.0, 600.0, lo_open=True))
+    #: Seen reactions: slow down once the stop line (or the crosswalk's near edge) is this
+    #: close to the robot's centre ...
+    slow_distance_m: float = field(default=0.5, metadata=_rng(0.0, 5.0))
+    #: ... on red, stop with the robot's centre this far before the line (the JetAuto's front
+    #: is 0.13 m ahead of its centre: 7 cm short of the line, the light still in view) ...
+    stop_gap_m: float = field(default=0.2, metadata=_rng(0.0, 2.0))
+    #: ... and drive slowly until the centre is this far past the crosswalk's far edge.
+    crosswalk_clear_m: float = field(default=0.15, metadata=_rng(0.0, 2.0))
+    #: Seen reactions: an armed right turn with no opening of the road to the right is given
+    #: up once the robot is this far past the sign (signs stand up to 1.5 m before their
+    #: junction).
+    right_arm_timeout_m: float = field(default=2.5, metadata=_rng(0.0, 50.0, lo_open=True))
+    #: The turn hands over to lane keeping once the lane ahead is within this angle ...
+    right_align_deg: float = field(default=10.0, metadata=_rng(0.0, 90.0, lo_open=True))
     #: A light must be seen this long before it counts, and is forgotten after this long unseen.
     light_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
     light_clear_s: float = field(default=0.1, metadata=_rng(0.0, None))
@@ -265,10 +296,13 @@ class SignsConfig:
     #: Right-turn sign: box area that arms the turn (1500 px² at 640x480), held this long.
     right_area_frac: float = field(default=1500 / (REF_W_PX * REF_H_PX), metadata=_rng(0.0, 1.0))
     right_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
-    #: The turn's rate; or, if right_turn_radius_m is set, the rate that gives that radius.
+    #: The original's turn rate; or, if right_turn_radius_m is set, the rate that gives that
+    #: radius. Seen reactions turn on the radius they measure (the right line's curve), this
+    #: one only where the line just ends (default: the lane width).
     right_turn_wz_radps: float = field(default=-0.45, metadata=_rng(-10.0, 0.0))
-    right_turn_radius_m: float | None = None
-    #: Distance driven on after the turn is armed before turning (0: turn at once, as the original).
+    right_turn_radius_m: float | None = field(default=None, metadata=_rng(0.0, 10.0, lo_open=True))
+    #: Distance driven on after the turn is armed before turning. The original: 0 turns at
+    #: once. Seen reactions: an explicit fallback when no opening is seen by then (0 = off).
     right_delay_m: float = field(default=0.0, metadata=_rng(0.0, None))
     #: The turn ends once at least this much is turned (counted from the commands) ...
     right_min_turn_deg: float = field(default=45.0, metadata=_rng(0.0, 360.0))
@@ -290,6 +324,8 @@ class SignsConfig:
     park_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
 
     def __post_init__(self) -> None:
+        if self.reactions not in ("auto", "seen", "original"):
+            raise ValueError(f"reactions must be auto, seen or original, got {self.reactions!r}")
         lo, hi = self.crosswalk_band
         if not 0.0 <= lo < hi <= 1.0:
             raise ValueError(f"crosswalk_band must satisfy 0 <= low < high <= 1, got {list(self.crosswalk_band)}")
@@ -302,6 +338,12 @@ class ParkConfig:
     """The park manoeuvre. ``plan`` is ``auto`` (by chassis kind), ``strafe`` or ``two_arc``."""
 
     plan: str = "auto"
+    #: Seen reactions: where the slot lies from its park sign when its lines are not seen (the
+    #: Hiwonder lesson's layout: the slot's centre 0.316 m before the sign along the road and
+    #: 0.05 m right of the road's right edge); the painted slot, once seen, replaces it.
+    slot_before_sign_m: float = field(default=0.316, metadata=_rng(-5.0, 5.0))
+    slot_right_of_edge_m: float = field(default=0.05, metadata=_rng(-2.0, 2.0))
+    #: The original's fixed manoeuvre (and, for the seen reactions, the two-arc park's speeds).
     forward_m: float = field(default=0.25, metadata=_rng(0.0, 5.0))
     forward_speed_mps: float = field(default=0.15, metadata=_rng(0.0, 2.0, lo_open=True))
     strafe_m: float = field(default=0.25, metadata=_rng(0.0, 5.0))
@@ -463,7 +505,7 @@ def build_dataclass(cls: type, data: dict, prefix: str = "") -> Any:
         except ValueError as err:
             raise ConfigError(f"key '{key}': {err}") from None
         lo, hi, lo_open = f.metadata.get("range", (None, None, False))
-        if isinstance(conv, float):
+        if isinstance(conv, (int, float)) and not isinstance(conv, bool):
             if lo is not None and (conv < lo or (lo_open and conv == lo)):
                 bound = ">" if lo_open else ">="
                 raise ConfigError(f"key '{key}' is {conv}, it must be {bound} {lo}")

@@ -34,22 +34,62 @@ class Mode(enum.Enum):
     HELD = "held"
 
 
+class Cause(enum.Enum):
+    """Why a mode changed (or a cue event happened), for scoring and telemetry: the reason
+    text is for people, the cause for programs."""
+
+    CROSSWALK_AHEAD = "crosswalk_ahead"
+    CROSSWALK_PASSED = "crosswalk_passed"
+    RED_LIGHT = "red_light"
+    GREEN_LIGHT = "green_light"
+    RED_TIMEOUT = "red_timeout"
+    #: a red seen once the robot was past the stop line: not obeyed, the robot clears the crossing
+    RED_IGNORED = "red_ignored"
+    #: a confirmed right sign armed the turn (an event: the mode stays)
+    RIGHT_ARMED = "right_armed"
+    #: the armed turn found no opening within ``right_arm_timeout_m`` (an event)
+    RIGHT_ARM_TIMEOUT = "right_arm_timeout"
+    RIGHT_TURN = "right_turn"
+    RIGHT_TURN_DONE = "right_turn_done"
+    RIGHT_TURN_TIMEOUT = "right_turn_timeout"
+    PARK_SIGN = "park_sign"
+    PARKED = "parked"
+    OPERATOR = "operator"
+    CAMERA_GAP = "camera_gap"
+    FAULT = "fault"
+
+
 @dataclass(frozen=True, slots=True)
 class Transition:
-    """A change of mode at ``t_s`` and why it happened."""
+    """A change of mode at ``t_s``: its cause and, for people, why in words."""
 
     t_s: float
     from_mode: Mode
     to_mode: Mode
     reason: str
+    cause: Cause
 
     def as_dict(self) -> dict[str, object]:
         return {
             "t_s": round(self.t_s, 4),
             "from": self.from_mode.value,
             "to": self.to_mode.value,
+            "cause": self.cause.value,
             "reason": self.reason,
         }
+
+
+@dataclass(frozen=True, slots=True)
+class CueEvent:
+    """Something the sign logic decided that does not change the mode (a turn armed, an armed
+    turn given up, a red not obeyed), for telemetry."""
+
+    t_s: float
+    cause: Cause
+    reason: str
+
+    def as_dict(self) -> dict[str, object]:
+        return {"t_s": round(self.t_s, 4), "cause": self.cause.value, "reason": self.reason}
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,7 @@ import numpy as np
 from selfdrive.app import run_loop
 from selfdrive.config import Config
 from selfdrive.control.driver import Driver
-from selfdrive.control.signs import Mode, Transition
+from selfdrive.control.signs import Cause, Mode, Transition
 from selfdrive.io.base import ChassisBase, Detector, SourceBase
 from selfdrive.sim import metrics as M
 from selfdrive.sim.camera import CameraSpec
@@ -248,28 +248,27 @@ class SimOracle:
 # --- events and scoring ---------------------------------------------------------------------
 
 
+#: The scenario event each cause of a mode change stands for.
+_EVENT_OF_CAUSE = {
+    Cause.CROSSWALK_AHEAD: "crosswalk_slow",
+    Cause.CROSSWALK_PASSED: "crosswalk_done",
+    Cause.RED_LIGHT: "red_stop",
+    Cause.GREEN_LIGHT: "green_go",
+    Cause.RED_TIMEOUT: "red_timeout",
+    Cause.RIGHT_TURN: "right_turn",
+    Cause.RIGHT_TURN_DONE: "right_turn_done",
+    Cause.RIGHT_TURN_TIMEOUT: "right_turn_timeout",
+    Cause.PARK_SIGN: "park_start",
+    Cause.PARKED: "parked",
+}
+
+
 def event_kind(tr: Transition) -> str:
     """A short name for a mode change, as scenarios list them in ``expect.events``."""
-    a, b = tr.from_mode, tr.to_mode
-    if b is Mode.SLOW and a is Mode.LANE:
-        return "crosswalk_slow"
-    if b is Mode.RED_STOP:
-        return "red_stop"
-    if a is Mode.RED_STOP and b is Mode.SLOW:
-        return "green_go" if "green" in tr.reason else "red_timeout"
-    if a is Mode.SLOW and b is Mode.LANE:
-        return "crosswalk_done"
-    if b is Mode.TURN_RIGHT:
-        return "right_turn"
-    if a is Mode.TURN_RIGHT:
-        return "right_turn_done" if "re-acquired" in tr.reason else "right_turn_timeout"
-    if b is Mode.PARKING:
-        return "park_start"
-    if b is Mode.PARKED:
-        return "parked"
-    if b is Mode.HELD:
+    if tr.to_mode is Mode.HELD:
         return "held"
-    return f"{a.value}_to_{b.value}"
+    kind = _EVENT_OF_CAUSE.get(tr.cause)
+    return kind if kind is not None else f"{tr.from_mode.value}_to_{tr.to_mode.value}"
 
 
 def _in_order(expected: Iterable[str], got: list[str]) -> list[str]:

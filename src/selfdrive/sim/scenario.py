@@ -180,12 +180,19 @@ class Scenario:
         return config_from_dict(data, f"{self.origin} (config)")
 
 
-#: The simulated robot's calibration: what a user would measure on a real JetAuto with this
-#: camera and this mat (docs/calibration.md). Its camera looks further ahead than the
-#: original's, so the crosswalk counts as close higher up in the image and the slow-down
-#: covers more road; the right sign is seen 1.35 m before its corner.
-SIM_ROBOT_CONFIG: dict = {
+#: The simulated robot's calibration: what a user would set for a real JetAuto with this
+#: camera and this mat (docs/calibration.md). The defaults fit it: the sign reactions act on
+#: what the camera sees on the ground, so nothing here is measured on one mat.
+SIM_ROBOT_CONFIG: dict = {}
+
+#: The JetAuto program's reactions as fitted to the built-in mat before they were measured on
+#: the ground (examples/original-reactions.yaml holds the same): the crosswalk near in a band
+#: of rows fitted to the simulated camera, the right turn 1.35 m after the sign first looks
+#: big (where the built-in mat's corner is) on a fixed 1/3 m arc, red obeyed in the first
+#: 0.15 m of the slow-down, the lesson's fixed 0.25 m / 0.25 m park. For comparisons only.
+ORIGINAL_REACTIONS_CONFIG: dict = {
     "signs": {
+        "reactions": "original",
         "crosswalk_band": [0.77, 0.83],
         "crosswalk_distance_m": 0.65,
         "right_delay_m": 1.35,
