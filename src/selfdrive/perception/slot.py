@@ -1,0 +1,464 @@
+"""The painted parking slot: a white rectangular outline on the ground, seen from the camera.
+
+The chain per call (only while a park sign is near, not every frame):
+
+1. **Bird's-eye view.** The ground ahead on the slot's side (``SlotConfig.search_ahead_m`` x
+   ``search_across_m``, mirrored for a slot on the left) is warped out of the frame through
+   the camera's ground homography (:mod:`selfdrive.perception.ground`) at
+   ``SlotConfig.grid_m`` per cell, and thresholded with the lane's white LAB limits. A
+   second warp of a constant image says which cells the camera sees at all.
+2. **Direction.** All four sides of a rectangle share one direction modulo 90 degrees, and so
+   do the lane's lines beside it: the direction is the mean of four times the white edges'
+   gradient angles, weighted by their strength. The view is warped again, turned by it, so
+   the slot's sides run along the grid's rows and columns.
+3. **Short sides.** Rows with a white run about as long as the slot is wide (``width_tol``)
+   are grouped into bars no thicker than a few line widths. The lane's white edge line runs
+   through the slot and joins a short side's run, so it does not break it.
+4. **Corners.** A bar is a short side of the slot only if both its ends carry a long side
+   leaving it the same way (towards the other short side). A stop line has no white side
+   at its left end, a crosswalk stripe is too narrow, the lane's lines run along the road
+   and have no such bars, and a run cut by the view's edge is not taken. Two bars whose
+   ends match and whose long sides join them are the whole slot; one bar with long sides
+   leaving it is a slot whose other short side is out of view (or too faint).
+5. **Sub-cell fit.** Each seen side's centre line is fitted through its cells' centroids;
+   the yaw is the sides' mean direction, the centre the middle of the four centre lines,
+   length and width the distances between them plus the line width. A size not measured
+   (one short side seen) is the nominal one, and the observation says so.
+
+It is pure: arrays and configs in, a frozen :class:`SlotObservation` (or None) out. It
+needs no sign and no map: the slot's position comes from its own paint.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from selfdrive.config import CameraConfig, LaneConfig
+from selfdrive.perception.ground import camera_model
+from selfdrive.perception.road import _runs
+
+#: Rows a bar's run may skip (noise, a faint far row) and stay one bar; and the rows a long
+#: side may miss and carry on.
+GAP_CELLS = 2
+#: A long side is seen where its band holds white in this share of the rows it should span.
+SIDE_FILL = 0.7
+#: The bars' ends of one slot agree to this many line widths.
+END_TOL_LINES = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class SlotConfig:
+    """The nominal slot and where to look for it (robot frame, metres).
+
+    Defaults are the lesson's slot on the JetAuto mat: 0.45 m along the road, 0.30 m across,
+    outlined in 2 cm white tape (generated worlds draw 0.42..0.48 by 0.28..0.32). The search
+    area reaches from just ahead of the robot to 1.45 m (a slot centred 1.2 m ahead, half its
+    nominal length and the tolerance beyond) and from 0.6 m right to 0.2 m left (a 0.40 m
+    lane's edge line lies 0.2 m right, the slot's far side 0.2 + 0.05 + 0.15 m beyond it, and
+    some margin for a robot off the lane centre); a slot on the left mirrors it.
+    """
+
+    length_m: float = 0.45
+    width_m: float = 0.30
+    line_width_m: float = 0.02
+    #: Measured sides may differ from the nominal ones by this fraction.
+    length_tol: float = 0.35
+    width_tol: float = 0.35
+    search_ahead_m: tuple[float, float] = (0.25, 1.45)
+    #: Across the road for a slot on the right (left is positive); mirrored for the left.
+    search_across_m: tuple[float, float] = (-0.60, 0.20)
+    #: Bird's-eye cell size: four cells across a 2 cm line.
+    grid_m: float = 0.005
+
+    def __post_init__(self) -> None:
+        for name in ("length_m", "width_m", "line_width_m", "grid_m"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"slot {name} must be > 0, got {getattr(self, name)}")
+        for name in ("length_tol", "width_tol"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"slot {name} must be in 0..1, got {getattr(self, name)}")
+        for name in ("search_ahead_m", "search_across_m"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"slot {name} must be (low, high) with low < high, got {list(getattr(self, name))}")
+        if self.line_width_m * 3 >= self.width_m:
+            raise ValueError(f"slot line_width_m {self.line_width_m} is too wide for width_m {self.width_m}")
+
+
+class SlotEdge(enum.Flag):
+    """Which sides of the slot were seen: the short sides across the road (near, far) fix
+    the slot along the road, the long sides (left, right) across it."""
+
+    NONE = 0
+    NEAR = enum.auto()
+    FAR = enum.auto()
+    LEFT = enum.auto()
+    RIGHT = enum.auto()
+
+
+@dataclass(frozen=True, slots=True)
+class SlotObservation:
+    """A parking slot seen on the ground, in the robot frame (x forward, y left, metres).
+
+    ``yaw_rad`` is the slot's long axis relative to the robot's heading (positive: turned
+    left), in -pi/2..pi/2. ``length_m`` (along the long axis) and ``width_m`` are outer
+    sizes, measured where ``length_measured`` / ``width_measured`` say so and the nominal
+    ones otherwise; with one short side seen, the centre is half the nominal length from it.
+    ``confidence`` in 0..1 is the share of the seen sides' paint found, halved when a short
+    side is missing.
+    """
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    length_m: float
+    width_m: float
+    edges: SlotEdge
+    length_measured: bool
+    width_measured: bool
+    line_width_m: float
+    confidence: float
+
+    @property
+    def centre_m(self) -> tuple[float, float]:
+        return (self.x_m, self.y_m)
+
+    @property
+    def yaw_deg(self) -> float:
+        return math.degrees(self.yaw_rad)
+
+    def corners_m(self) -> np.ndarray:
+        """The outline's outer corners (4x2: near left, far left, far right, near right)."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        hl, hw = self.length_m / 2.0, self.width_m / 2.0
+        local = np.array([[-hl, hw], [hl, hw], [hl, -hw], [-hl, -hw]])
+        return np.column_stack([self.x_m + c * local[:, 0] - s * local[:, 1],
+                                self.y_m + s * local[:, 0] + c * local[:, 1]])
+
+
+@dataclass(frozen=True, slots=True)
+class _Grid:
+    """A bird's-eye grid: cell (col, row) centre at along u = u0 - row g, across v = v0 - col g
+    (row 0 farthest, col 0 leftmost), in a frame turned by ``theta`` about ``pivot``."""
+
+    pivot: tuple[float, float]
+    theta: float
+    u0: float
+    v0: float
+    g: float
+    cols: int
+    rows: int
+
+    def ground_of_cell(self) -> np.ndarray:
+        """3x3: homogeneous (col, row, 1) -> robot-frame ground (x, y, 1)."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        px, py = self.pivot
+        g = self.g
+        return np.array([[s * g, -c * g, px + c * self.u0 - s * self.v0],
+                         [-c * g, -s * g, py + s * self.u0 + c * self.v0],
+                         [0.0, 0.0, 1.0]])
+
+    def to_ground(self, u: float, v: float) -> tuple[float, float]:
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return self.pivot[0] + c * u - s * v, self.pivot[1] + s * u + c * v
+
+
+@dataclass(frozen=True, slots=True)
+class _Bar:
+    r0: int  # first (farthest) row
+    r1: int  # last (nearest) row, inclusive
+    c0: int  # first column
+    c1: int  # end column, exclusive
+
+
+@lru_cache(maxsize=8)
+def _ones(height_px: int, width_px: int) -> np.ndarray:
+    a = np.full((height_px, width_px), 255, np.uint8)
+    a.setflags(write=False)
+    return a
+
+
+@lru_cache(maxsize=8)
+def _limits(lane: LaneConfig) -> tuple[np.ndarray, np.ndarray]:
+    return np.array(lane.white_lab_min, np.uint8), np.array(lane.white_lab_max, np.uint8)
+
+
+def _warp(bgr: np.ndarray, to_image: np.ndarray, grid: _Grid, lane: LaneConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's white mask and where the camera sees the grid (both uint8 0/255)."""
+    m = to_image @ grid.ground_of_cell()
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    size = (grid.cols, grid.rows)
+    bird = cv2.warpPerspective(bgr, m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
+    h, w = bgr.shape[:2]
+    seen = cv2.warpPerspective(_ones(h, w), m, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    lo, hi = _limits(lane)
+    return cv2.inRange(cv2.cvtColor(bird, cv2.COLOR_BGR2LAB), lo, hi), seen
+
+
+def _direction(mask: np.ndarray) -> float | None:
+    """The white edges' direction modulo 90 degrees, in the grid frame (radians from the
+    along axis towards the left), or None without edges."""
+    m = mask.astype(np.float32)
+    gc = cv2.Sobel(m, cv2.CV_32F, 1, 0, ksize=3)
+    gr = cv2.Sobel(m, cv2.CV_32F, 0, 1, ksize=3)
+    sel = (gc != 0) | (gr != 0)
+    if int(sel.sum()) < 20:
+        return None
+    # the gradient in (u, v): rows grow against u, columns against v
+    z = (-gr[sel]).astype(np.float64) + 1j * (-gc[sel]).astype(np.float64)
+    z4 = z ** 4 / np.maximum(np.abs(z) ** 2, 1e-12)
+    total = complex(z4.sum())
+    if abs(total) < 1e-9:
+        return None
+    return math.atan2(total.imag, total.real) / 4.0
+
+
+def _bars(mask: np.ndarray, seen: np.ndarray, lo_px: float, hi_px: float, max_rows: int, tol_px: float) -> list[_Bar]:
+    """Groups of rows whose white runs are about as long as the slot is wide."""
+    r, c0, c1 = _runs(mask > 0)
+    n = c1 - c0
+    keep = (n >= lo_px) & (n <= hi_px)
+    r, c0, c1 = r[keep], c0[keep], c1[keep]
+    cols = mask.shape[1]
+    # a run that reaches the view's edge may be longer than it looks: not a measured side
+    inside = (c0 > 0) & (c1 < cols)
+    left_seen = seen[r, np.maximum(c0 - 1, 0)] > 0
+    right_seen = seen[r, np.minimum(c1, cols - 1)] > 0
+    ok = inside & left_seen & right_seen
+    # runs in neighbouring rows that overlap by most of the shorter are one bar: its ends
+    # blur differently row by row (the far rows, a noisy corner), so the bar spans their union
+    groups: list[list[int]] = []  # [first row, last row, c0, c1]
+    for ri, a, b in zip(r[ok].tolist(), c0[ok].tolist(), c1[ok].tolist()):
+        for grp in groups:
+            overlap = min(b, grp[3]) - max(a, grp[2])
+            if 0 < ri - grp[1] <= GAP_CELLS + 1 and overlap >= 0.7 * min(b - a, grp[3] - grp[2]):
+                grp[1], grp[2], grp[3] = ri, min(a, grp[2]), max(b, grp[3])
+                break
+        else:
+            groups.append([ri, ri, a, b])
+    bars = [_Bar(*grp) for grp in groups if grp[1] - grp[0] + 1 <= max_rows and grp[3] - grp[2] <= hi_px]
+    return bars
+
+
+def _side_reach(mask: np.ndarray, seen: np.ndarray, cols: slice, start: int, step: int) -> tuple[int, bool]:
+    """How many rows a long side in columns ``cols`` runs from row ``start`` in direction
+    ``step`` (allowing short gaps), and whether it ran out of the camera's view."""
+    band = mask[:, cols].max(axis=1) > 0
+    view = seen[:, cols].min(axis=1) > 0
+    n_rows = mask.shape[0]
+    r, last, miss = start, start - step, 0
+    while 0 <= r < n_rows:
+        if not view[r]:
+            return abs(last - start) + 1, True
+        if band[r]:
+            last, miss = r, 0
+        else:
+            miss += 1
+            if miss > GAP_CELLS:
+                break
+        r += step
+    # off the search area counts as out of view
+    return abs(last - start) + 1, not 0 <= r < n_rows
+
+
+def _centroids_rows(mask: np.ndarray, rows: np.ndarray, cols: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row, the centroid column of the white cells in ``cols`` (for a long side): (rows,
+    centroid columns, widths in cells) of rows that have any."""
+    sub = (mask[rows, cols] > 0).astype(np.float64)
+    cnt = sub.sum(axis=1)
+    ok = cnt > 0
+    idx = np.arange(cols.start, cols.stop, dtype=np.float64)
+    cen = (sub @ idx)[ok] / cnt[ok]
+    return rows[ok].astype(np.float64), cen, cnt[ok]
+
+
+def _centroids_cols(mask: np.ndarray, rows: slice, cols: np.ndarray, bar_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per column, the centroid row of the white cells in ``rows`` (for a short side),
+    skipping columns where white runs on beyond the bar (a line crossing it)."""
+    sub = (mask[rows, :][:, cols] > 0).astype(np.float64)
+    cnt = sub.sum(axis=0)
+    ok = (cnt > 0) & (cnt <= bar_rows + 1) & (sub[0] == 0) & (sub[-1] == 0)
+    idx = np.arange(rows.start, rows.stop, dtype=np.float64)
+    cen = (idx @ sub)[ok] / cnt[ok]
+    return cols[ok].astype(np.float64), cen
+
+
+def _fit(a: np.ndarray, b: np.ndarray) -> tuple[float, float] | None:
+    """Least-squares b = p + q a: (p, q), or None with too few points."""
+    if len(a) < 3 or float(a.max() - a.min()) < 2.0:
+        return None
+    q, p = np.polyfit(a, b, 1)
+    return float(p), float(q)
+
+
+def observe_slot(
+    bgr: np.ndarray, lane: LaneConfig, cam: CameraConfig, *, expect_right: bool = True,
+    slot: SlotConfig = SlotConfig(),
+) -> SlotObservation | None:
+    """The parking slot ahead on the right (``expect_right``) or left, or None when no
+    outline with a short side and both long sides is seen (see the module docstring)."""
+    if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
+        raise ValueError(f"expected a BGR uint8 image HxWx3, got shape {bgr.shape} {bgr.dtype}")
+    h, w = bgr.shape[:2]
+    model = camera_model(cam, w, h)
+    g = slot.grid_m
+    x_lo, x_hi = slot.search_ahead_m
+    y_lo, y_hi = slot.search_across_m if expect_right else (-slot.search_across_m[1], -slot.search_across_m[0])
+    half_u, half_v = (x_hi - x_lo) / 2.0, (y_hi - y_lo) / 2.0
+    pivot = ((x_lo + x_hi) / 2.0, (y_lo + y_hi) / 2.0)
+    cols, rows = int(round(2 * half_v / g)), int(round(2 * half_u / g))
+    to_image = model.ground_to_image
+    mask, seen = _warp(bgr, to_image, _Grid(pivot, 0.0, half_u - g / 2, half_v - g / 2, g, cols, rows), lane)
+    theta = _direction(mask)
+    if theta is None:
+        return None
+    grid = _Grid(pivot, theta, half_u - g / 2, half_v - g / 2, g, cols, rows)
+    mask, seen = _warp(bgr, to_image, grid, lane)
+    lw_px = slot.line_width_m / g
+    bars = _bars(mask, seen, (1 - slot.width_tol) * slot.width_m / g, (1 + slot.width_tol) * slot.width_m / g,
+                 int(math.ceil(4 * lw_px)), END_TOL_LINES * lw_px)
+    best: tuple[float, SlotObservation] | None = None
+    for cand in _candidates(mask, seen, bars, grid, slot):
+        if best is None or cand[0] > best[0]:
+            best = cand
+    return None if best is None else best[1]
+
+
+def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Grid, slot: SlotConfig):
+    g = grid.g
+    lw_px = slot.line_width_m / g
+    band_px = int(math.ceil(lw_px)) + 2
+    len_lo, len_hi = (1 - slot.length_tol) * slot.length_m / g, (1 + slot.length_tol) * slot.length_m / g
+    tol = END_TOL_LINES * lw_px
+    # how each bar's ends continue: towards the far (up) and near (down) rows
+    reach = []
+    for b in bars:
+        lc = slice(max(0, b.c0 - 1), b.c0 + band_px)
+        rc = slice(b.c1 - band_px, min(mask.shape[1], b.c1 + 1))
+        far = (_side_reach(mask, seen, lc, b.r0 - 1, -1), _side_reach(mask, seen, rc, b.r0 - 1, -1))
+        near = (_side_reach(mask, seen, lc, b.r1 + 1, 1), _side_reach(mask, seen, rc, b.r1 + 1, 1))
+        reach.append((lc, rc, far, near))
+    used: set[int] = set()
+    # whole slots: a near bar and a far bar joined by both long sides
+    for i, bn in enumerate(bars):
+        for j, bf in enumerate(bars):
+            if bf.r1 >= bn.r0 or abs(bf.c0 - bn.c0) > tol or abs(bf.c1 - bn.c1) > tol:
+                continue
+            span = (bn.r0 + bn.r1) / 2 - (bf.r0 + bf.r1) / 2 + lw_px
+            if not len_lo <= span <= len_hi:
+                continue
+            gap = bn.r0 - bf.r1 - 1
+            lc, rc, far, _ = reach[i]
+            if min(far[0][0], far[1][0]) < SIDE_FILL * gap:
+                continue
+            obs = _measure(mask, grid, slot, bn, bf, lc, rc, bn.r0 - 1, bf.r1 + 1)
+            if obs is not None:
+                used.update((i, j))
+                yield 2.0 + obs.confidence, obs
+    # one short side, the long sides leaving it and running out of view or ending
+    min_side = (1 - slot.length_tol) * slot.length_m / g * 0.5
+    for i, b in enumerate(bars):
+        if i in used:
+            continue
+        lc, rc, far, near = reach[i]
+        for (rl, out_l), (rr, out_r), is_near in ((far[0], far[1], True), (near[0], near[1], False)):
+            # the long sides must both leave the bar, run at least half a short slot, and
+            # not run on beyond a long one unless they leave the view
+            ok = all(r >= min_side and (out or r <= len_hi) for r, out in ((rl, out_l), (rr, out_r)))
+            if not ok:
+                continue
+            span = int(min(rl, rr, len_hi))
+            if is_near:
+                obs = _measure(mask, grid, slot, b, None, lc, rc, b.r0 - 1, b.r0 - span)
+            else:
+                obs = _measure(mask, grid, slot, None, b, lc, rc, b.r1 + span, b.r1 + 1)
+            if obs is not None:
+                yield 1.0 + obs.confidence, obs
+
+
+def _measure(mask: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None, far: _Bar | None,
+             lc: slice, rc: slice, r_near: int, r_far: int) -> SlotObservation | None:
+    """Fit the seen sides' centre lines and put the slot on the ground; rows r_far..r_near
+    (inclusive) lie between the short sides."""
+    g = grid.g
+    lw_px = slot.line_width_m / g
+    rows = np.arange(max(0, r_far), min(mask.shape[0], r_near + 1))
+    if len(rows) < 3:
+        return None
+    # long sides: v as a function of u, in cells (column of row)
+    lr, lcen, lwid = _centroids_rows(mask, rows, lc)
+    rr, rcen, rwid = _centroids_rows(mask, rows, rc)
+    fl, fr = _fit(lr, lcen), _fit(rr, rcen)
+    if fl is None or fr is None:
+        return None
+    fill = (len(lr) + len(rr)) / (2.0 * len(rows))
+    if fill < SIDE_FILL:
+        return None
+    # short sides: u as a function of v (row of column), inside the long sides
+    shorts = []
+    for bar in (near, far):
+        if bar is None:
+            shorts.append(None)
+            continue
+        inner = np.arange(lc.stop, rc.start)
+        pad = int(math.ceil(lw_px))
+        rs = slice(max(0, bar.r0 - pad), min(mask.shape[0], bar.r1 + pad + 1))
+        cc, cen = _centroids_cols(mask, rs, inner, bar.r1 - bar.r0 + 1)
+        if len(cc) < 0.5 * len(inner):
+            return None
+        fit = _fit(cc, cen)
+        if fit is None:
+            return None
+        shorts.append(fit)
+        fill += len(cc) / max(1, len(inner))
+    # direction: long sides' slope dv/du is -d(col)/-d(row) = d(col)/d(row) in cells ...
+    ang = [(math.atan(fl[1]), len(lr)), (math.atan(fr[1]), len(rr))]
+    # ... and a short side's d(row)/d(col) = du/dv, whose perpendicular turns the other way
+    for fit, bar in zip(shorts, (near, far)):
+        if fit is not None:
+            ang.append((-math.atan(fit[1]), bar.c1 - bar.c0))
+    delta = sum(a * n for a, n in ang) / sum(n for _, n in ang)
+    line_px = float(np.median(np.concatenate([lwid, rwid])))
+    # the centre in cells, iterated once: the long sides' middle at the centre's row, the
+    # short sides' middle (or one short side and the nominal length) at the centre's column
+    r_c = (rows[0] + rows[-1]) / 2.0
+    for _ in range(2):
+        c_l, c_r = fl[0] + fl[1] * r_c, fr[0] + fr[1] * r_c
+        c_c = (c_l + c_r) / 2.0
+        at = [None if f is None else f[0] + f[1] * c_c for f in shorts]
+        half_len = (slot.length_m - slot.line_width_m) / 2.0 / g
+        if at[0] is not None and at[1] is not None:
+            r_c = (at[0] + at[1]) / 2.0
+        elif at[0] is not None:
+            r_c = at[0] - half_len / math.cos(delta)
+        else:
+            r_c = at[1] + half_len / math.cos(delta)
+    width_px = (c_r - c_l) * math.cos(delta) + line_px
+    width_ok = abs(width_px * g - slot.width_m) <= slot.width_tol * slot.width_m
+    length_measured = at[0] is not None and at[1] is not None
+    length_m = ((at[0] - at[1]) * math.cos(delta) + line_px) * g if length_measured else slot.length_m
+    if not width_ok or not abs(length_m - slot.length_m) <= slot.length_tol * slot.length_m:
+        return None
+    u = grid.u0 - r_c * g
+    v = grid.v0 - c_c * g
+    x, y = grid.to_ground(u, v)
+    edges = SlotEdge.LEFT | SlotEdge.RIGHT
+    if near is not None:
+        edges |= SlotEdge.NEAR
+    if far is not None:
+        edges |= SlotEdge.FAR
+    n_parts = 2 + (near is not None) + (far is not None)
+    confidence = min(1.0, fill / (n_parts - 1)) * (1.0 if length_measured else 0.5)
+    yaw = grid.theta + delta
+    yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
+    return SlotObservation(x, y, yaw, length_m, width_px * g, edges, length_measured, True, line_px * g, confidence)
+
+
+__all__ = ["SlotConfig", "SlotEdge", "SlotObservation", "observe_slot"]
