@@ -52,6 +52,9 @@ SIDE_FILL = 0.7
 END_TOL_LINES = 2.0
 
 
+_CLOSE_KERNEL = np.ones((1, 3), np.uint8)
+
+
 @dataclass(frozen=True, slots=True)
 class SlotConfig:
     """The nominal slot and where to look for it (robot frame, metres).
@@ -222,7 +225,10 @@ def _direction(mask: np.ndarray) -> float | None:
 
 def _bars(mask: np.ndarray, seen: np.ndarray, lo_px: float, hi_px: float, max_rows: int, tol_px: float) -> list[_Bar]:
     """Groups of rows whose white runs are about as long as the slot is wide."""
-    r, c0, c1 = _runs(mask > 0)
+    # a far short side is a row or two of cells near the threshold: noise breaks it, and a
+    # gap of up to half a line width is closed (crosswalk stripes stand a line width apart)
+    closed = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _CLOSE_KERNEL)
+    r, c0, c1 = _runs(closed > 0)
     n = c1 - c0
     keep = (n >= lo_px) & (n <= hi_px)
     r, c0, c1 = r[keep], c0[keep], c1[keep]
@@ -279,12 +285,13 @@ def _centroids_rows(mask: np.ndarray, rows: np.ndarray, cols: slice) -> tuple[np
     return rows[ok].astype(np.float64), cen, cnt[ok]
 
 
-def _centroids_cols(mask: np.ndarray, rows: slice, cols: np.ndarray, bar_rows: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per column, the centroid row of the white cells in ``rows`` (for a short side),
-    skipping columns where white runs on beyond the bar (a line crossing it)."""
+def _centroids_cols(mask: np.ndarray, rows: slice, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column, the centroid row of the white cells in ``rows`` (for a short side, with
+    a margin either side), skipping columns where white reaches the margin's ends: a line
+    crossing the bar (the lane's edge line)."""
     sub = (mask[rows, :][:, cols] > 0).astype(np.float64)
     cnt = sub.sum(axis=0)
-    ok = (cnt > 0) & (cnt <= bar_rows + 1) & (sub[0] == 0) & (sub[-1] == 0)
+    ok = (cnt > 0) & (sub[0] == 0) & (sub[-1] == 0)
     idx = np.arange(rows.start, rows.stop, dtype=np.float64)
     cen = (idx @ sub)[ok] / cnt[ok]
     return cols[ok].astype(np.float64), cen
@@ -358,7 +365,7 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
             lc, rc, far, _ = reach[i]
             if min(far[0][0], far[1][0]) < SIDE_FILL * gap:
                 continue
-            obs = _measure(mask, grid, slot, bn, bf, lc, rc, bn.r0 - 1, bf.r1 + 1)
+            obs = _measure(mask, seen, grid, slot, bn, bf, lc, rc, bn.r0 - 1, bf.r1 + 1)
             if obs is not None:
                 used.update((i, j))
                 yield 2.0 + obs.confidence, obs
@@ -369,21 +376,24 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
             continue
         lc, rc, far, near = reach[i]
         for (rl, out_l), (rr, out_r), is_near in ((far[0], far[1], True), (near[0], near[1], False)):
-            # the long sides must both leave the bar, run at least half a short slot, and
-            # not run on beyond a long one unless they leave the view
-            ok = all(r >= min_side and (out or r <= len_hi) for r, out in ((rl, out_l), (rr, out_r)))
-            if not ok:
+            # the long sides must both leave the bar, one at least half a short slot and the
+            # other as far or out of view after a few line widths, and neither may run on
+            # beyond a long slot unless it leaves the view
+            if not all(out or r <= len_hi for r, out in ((rl, out_l), (rr, out_r))):
                 continue
-            span = int(min(rl, rr, len_hi))
+            longer, shorter, out_short = (rl, rr, out_r) if rl >= rr else (rr, rl, out_l)
+            if longer < min_side or not (shorter >= min_side or (out_short and shorter >= 4 * lw_px)):
+                continue
+            span = int(min(longer, len_hi))
             if is_near:
-                obs = _measure(mask, grid, slot, b, None, lc, rc, b.r0 - 1, b.r0 - span)
+                obs = _measure(mask, seen, grid, slot, b, None, lc, rc, b.r0 - 1, b.r0 - span)
             else:
-                obs = _measure(mask, grid, slot, None, b, lc, rc, b.r1 + span, b.r1 + 1)
+                obs = _measure(mask, seen, grid, slot, None, b, lc, rc, b.r1 + span, b.r1 + 1)
             if obs is not None:
                 yield 1.0 + obs.confidence, obs
 
 
-def _measure(mask: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None, far: _Bar | None,
+def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None, far: _Bar | None,
              lc: slice, rc: slice, r_near: int, r_far: int) -> SlotObservation | None:
     """Fit the seen sides' centre lines and put the slot on the ground; rows r_far..r_near
     (inclusive) lie between the short sides."""
@@ -398,7 +408,9 @@ def _measure(mask: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None,
     fl, fr = _fit(lr, lcen), _fit(rr, rcen)
     if fl is None or fr is None:
         return None
-    fill = (len(lr) + len(rr)) / (2.0 * len(rows))
+    # the share of the rows the camera sees that hold the sides' paint
+    in_view = int((seen[rows, lc].min(axis=1) > 0).sum() + (seen[rows, rc].min(axis=1) > 0).sum())
+    fill = (len(lr) + len(rr)) / max(1.0, float(in_view))
     if fill < SIDE_FILL:
         return None
     # short sides: u as a function of v (row of column), inside the long sides
@@ -410,7 +422,7 @@ def _measure(mask: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None,
         inner = np.arange(lc.stop, rc.start)
         pad = int(math.ceil(lw_px))
         rs = slice(max(0, bar.r0 - pad), min(mask.shape[0], bar.r1 + pad + 1))
-        cc, cen = _centroids_cols(mask, rs, inner, bar.r1 - bar.r0 + 1)
+        cc, cen = _centroids_cols(mask, rs, inner)
         if len(cc) < 0.5 * len(inner):
             return None
         fit = _fit(cc, cen)

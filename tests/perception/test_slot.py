@@ -1,0 +1,210 @@
+"""The painted parking slot on rendered frames of generated worlds: where it is, and what is not one."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from selfdrive.config import CameraConfig, LaneConfig
+from selfdrive.perception.ground import camera_model
+from selfdrive.perception.slot import SlotConfig, SlotEdge, SlotObservation, observe_slot
+from selfdrive.sim.generate import generate_world
+from selfdrive.sim.render import Disturbances, Renderer
+from selfdrive.sim.world import Crosswalk, Intersection, ParkingSlot, Pose2D, World
+
+LANE = LaneConfig()
+CAM = CameraConfig()
+SEEDS = tuple(range(12))
+AHEAD_M = (0.5, 0.65, 0.8, 0.95, 1.1)
+
+
+def disturbances_of(scenario: dict) -> Disturbances:
+    d = scenario["disturbances"]
+    return Disturbances(gain=d["gain"], color_cast_bgr=tuple(d["color_cast_bgr"]), noise_sigma=d["noise_sigma"])
+
+
+def robot_pose(world: World, s_m: float, offset_m: float, yaw_deg: float) -> Pose2D:
+    p = world.route.pose_at(s_m)
+    x, y = world.route.to_world(np.array([s_m]), np.array([offset_m]))
+    return Pose2D(float(x[0]), float(y[0]), p.yaw_rad + math.radians(yaw_deg))
+
+
+@dataclass(frozen=True)
+class Truth:
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    length_m: float
+    width_m: float
+    in_view: bool  # all four outer corners inside the image
+
+
+def slot_truth(world: World, slot: ParkingSlot, pose: Pose2D) -> Truth:
+    """The slot's pose in the robot frame, from the world and the robot's pose."""
+    sp = world.slot_pose(slot)
+    c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    dx, dy = sp.x_m - pose.x_m, sp.y_m - pose.y_m
+    x, y = c * dx + s * dy, -s * dx + c * dy
+    yaw = (sp.yaw_rad - pose.yaw_rad + math.pi / 2) % math.pi - math.pi / 2
+    obs = SlotObservation(x, y, yaw, slot.length_m, slot.width_m, SlotEdge.NONE, True, True, 0.02, 1.0)
+    corners = obs.corners_m()
+    u, v, ok = camera_model(CAM, 640, 480).ground_to_pixels(corners[:, 0], corners[:, 1])
+    in_view = bool(ok.all() and (u >= 0).all() and (u <= 639).all() and (v >= 0).all() and (v <= 479).all())
+    return Truth(x, y, yaw, slot.length_m, slot.width_m, in_view)
+
+
+def yaw_error_deg(a_rad: float, b_rad: float) -> float:
+    return abs(math.degrees((a_rad - b_rad + math.pi / 2) % math.pi - math.pi / 2))
+
+
+@pytest.fixture(scope="module")
+def approaches() -> list[tuple[int, float, Truth, SlotObservation | None]]:
+    """Frames of 12 generated mission worlds approaching the slot (its centre 0.5 to 1.1 m
+    ahead, the robot up to 3 cm off the lane centre and 5 deg off its direction), with each
+    scenario's gain, colour cast and noise."""
+    out = []
+    for seed in SEEDS:
+        gw = generate_world(seed, "mission")
+        world = World.from_spec(gw.world_spec)
+        (slot,) = world.objects_of(ParkingSlot)
+        renderer = Renderer(world)
+        dist = disturbances_of(gw.scenario)
+        rng = np.random.default_rng(seed)
+        for ahead in AHEAD_M:
+            pose = robot_pose(world, slot.s_m - ahead, rng.uniform(-0.03, 0.03), rng.uniform(-5.0, 5.0))
+            frame = renderer.render(pose, 0.0, dist, rng)
+            out.append((seed, ahead, slot_truth(world, slot, pose), observe_slot(frame, LANE, CAM)))
+    return out
+
+
+def test_a_slot_wholly_in_view_is_placed_within_1_5_cm_and_2_deg(approaches):
+    whole = [(t, o) for _, _, t, o in approaches if t.in_view]
+    assert len(whole) >= 20  # the sample does hold frames with the whole slot in view
+    for truth, obs in whole:
+        assert obs is not None
+        assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.015
+        assert yaw_error_deg(obs.yaw_rad, truth.yaw_rad) <= 2.0
+        assert obs.edges == SlotEdge.NEAR | SlotEdge.FAR | SlotEdge.LEFT | SlotEdge.RIGHT
+        assert obs.length_measured and obs.width_measured
+        assert obs.length_m == pytest.approx(truth.length_m, abs=0.01)
+        assert obs.width_m == pytest.approx(truth.width_m, abs=0.01)
+        assert obs.line_width_m == pytest.approx(0.02, abs=0.008)
+        assert 0.5 < obs.confidence <= 1.0
+
+
+def test_a_slot_partly_in_view_says_which_sizes_it_assumed(approaches):
+    partial = [(t, o) for _, _, t, o in approaches if not t.in_view and o is not None]
+    assert len(partial) >= 10
+    for truth, obs in partial:
+        both_short = SlotEdge.NEAR in obs.edges and SlotEdge.FAR in obs.edges
+        assert obs.length_measured == both_short
+        if not obs.length_measured:
+            assert obs.length_m == SlotConfig().length_m
+            assert obs.confidence <= 0.5
+        # the assumed length misplaces the centre by half its error (the slots are 0.42 to 0.48 m)
+        slack = abs(truth.length_m - obs.length_m) / 2.0
+        assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.01 + slack
+        assert yaw_error_deg(obs.yaw_rad, truth.yaw_rad) <= 2.0
+
+
+def test_the_slot_is_seen_on_most_approach_frames(approaches):
+    seen = sum(o is not None for *_, o in approaches)
+    assert seen >= 0.7 * len(approaches)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_lane_only_worlds_show_no_slot(seed):
+    gw = generate_world(seed, "lane")
+    world = World.from_spec(gw.world_spec)
+    renderer = Renderer(world)
+    dist = disturbances_of(gw.scenario)
+    rng = np.random.default_rng(seed)
+    for s in np.arange(0.0, world.route.length_m - 1.0, 0.3):
+        frame = renderer.render(robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5)), 0.0,
+                                dist, rng)
+        assert observe_slot(frame, LANE, CAM) is None, f"lane-{seed} at s {s:.2f}"
+
+
+@pytest.mark.parametrize("seed", [0, 5, 7])
+def test_the_stop_line_crosswalk_and_intersection_are_no_slot(seed):
+    gw = generate_world(seed, "mission")
+    world = World.from_spec(gw.world_spec)
+    renderer = Renderer(world)
+    dist = disturbances_of(gw.scenario)
+    rng = np.random.default_rng(seed)
+    (cw,) = world.objects_of(Crosswalk)
+    (inter,) = world.objects_of(Intersection)
+    places = [*np.arange(cw.stop_line_s_m - 1.3, cw.s_m + cw.length_m, 0.1),
+              *np.arange(inter.s_m - 1.2, inter.s_m + 0.2, 0.1)]
+    for s in places:
+        frame = renderer.render(robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5)), 0.0,
+                                dist, rng)
+        assert observe_slot(frame, LANE, CAM) is None, f"mission-{seed} at s {s:.2f}"
+
+
+def slot_world(offset_m: float) -> tuple[World, ParkingSlot]:
+    world = World.from_spec({"lane_width_m": 0.40, "line_width_m": 0.028, "route": [{"straight": 4.0}],
+                             "objects": [{"type": "parking_slot", "s_m": 2.0, "offset_m": offset_m,
+                                          "length_m": 0.45, "width_m": 0.30}]})
+    return world, world.objects_of(ParkingSlot)[0]
+
+
+def test_a_slot_on_the_left_is_found_when_asked_for_and_only_then():
+    world, slot = slot_world(0.25)
+    pose = robot_pose(world, 1.1, 0.0, 2.0)
+    frame = Renderer(world).render(pose, 0.0)
+    truth = slot_truth(world, slot, pose)
+    assert truth.in_view
+    obs = observe_slot(frame, LANE, CAM, expect_right=False)
+    assert obs is not None
+    assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.015
+    assert yaw_error_deg(obs.yaw_rad, truth.yaw_rad) <= 2.0
+    assert observe_slot(frame, LANE, CAM, expect_right=True) is None
+
+
+def test_a_slot_of_another_size_is_measured_against_its_own_nominal_size():
+    world = World.from_spec({"lane_width_m": 0.40, "line_width_m": 0.028, "route": [{"straight": 4.0}],
+                             "objects": [{"type": "parking_slot", "s_m": 2.0, "offset_m": -0.25,
+                                          "length_m": 0.36, "width_m": 0.26}]})
+    (slot,) = world.objects_of(ParkingSlot)
+    pose = robot_pose(world, 1.05, 0.0, 0.0)
+    frame = Renderer(world).render(pose, 0.0)
+    truth = slot_truth(world, slot, pose)
+    obs = observe_slot(frame, LANE, CAM, slot=SlotConfig(length_m=0.36, width_m=0.26))
+    assert obs is not None and obs.length_measured
+    assert obs.length_m == pytest.approx(0.36, abs=0.01) and obs.width_m == pytest.approx(0.26, abs=0.01)
+    assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.015
+
+
+def test_corners_follow_the_centre_yaw_and_size():
+    obs = SlotObservation(1.0, -0.2, math.radians(90.0), 0.4, 0.2, SlotEdge.NONE, True, True, 0.02, 1.0)
+    np.testing.assert_allclose(obs.corners_m(), [[0.9, -0.4], [0.9, 0.0], [1.1, 0.0], [1.1, -0.4]], atol=1e-12)
+    assert obs.centre_m == (1.0, -0.2) and obs.yaw_deg == pytest.approx(90.0)
+
+
+def test_a_blank_frame_shows_no_slot():
+    assert observe_slot(np.full((480, 640, 3), 40, np.uint8), LANE, CAM) is None
+
+
+@pytest.mark.parametrize("image, match", [
+    (np.zeros((480, 640), np.uint8), "BGR uint8"),
+    (np.zeros((480, 640, 3), np.float32), "BGR uint8"),
+])
+def test_a_frame_that_is_not_bgr_is_refused(image, match):
+    with pytest.raises(ValueError, match=match):
+        observe_slot(image, LANE, CAM)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"length_m": 0.0}, "length_m must be > 0"),
+    ({"grid_m": -0.01}, "grid_m must be > 0"),
+    ({"width_tol": 1.0}, "width_tol must be in 0..1"),
+    ({"search_ahead_m": (1.0, 0.5)}, "search_ahead_m must be"),
+    ({"line_width_m": 0.12}, "too wide"),
+])
+def test_a_slot_config_out_of_range_is_refused_naming_the_key(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SlotConfig(**kwargs)
