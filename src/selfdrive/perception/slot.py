@@ -297,12 +297,51 @@ def _centroids_cols(mask: np.ndarray, rows: slice, cols: np.ndarray) -> tuple[np
     return cols[ok].astype(np.float64), cen
 
 
-def _fit(a: np.ndarray, b: np.ndarray) -> tuple[float, float] | None:
-    """Least-squares b = p + q a: (p, q), or None with too few points."""
-    if len(a) < 3 or float(a.max() - a.min()) < 2.0:
-        return None
-    q, p = np.polyfit(a, b, 1)
-    return float(p), float(q)
+def _centroids_near(mask: np.ndarray, at: np.ndarray, pred: np.ndarray, half: int,
+                    along_rows: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centroids of white in windows ``2 half + 1`` cells long centred on a predicted line:
+    per row ``at`` around column ``pred`` (``along_rows``), or per column around a row.
+    Windows whose end cells are white (another line beside it, or the side not where it was
+    predicted) are skipped. (at, centroids, widths in cells)."""
+    offs = np.arange(-half, half + 1)
+    lim = mask.shape[1] if along_rows else mask.shape[0]
+    centre = np.round(pred).astype(np.int64)
+    keep = (centre - half >= 0) & (centre + half < lim)
+    at, centre = at[keep], centre[keep]
+    idx = centre[:, None] + offs[None, :]
+    sub = mask[at[:, None], idx] if along_rows else mask[idx, at[:, None]]
+    sub = (sub > 0).astype(np.float64)
+    cnt = sub.sum(axis=1)
+    ok = (cnt > 0) & (sub[:, 0] == 0) & (sub[:, -1] == 0)
+    cen = (sub * idx).sum(axis=1)[ok] / cnt[ok]
+    return at[ok].astype(np.float64), cen, cnt[ok]
+
+
+def _solve_rectangle(longs: list[tuple[np.ndarray, np.ndarray]], shorts: list[tuple[np.ndarray, np.ndarray] | None]
+                     ) -> tuple[list[float], list[float | None], float]:
+    """One rectangle through the sides' centroids, linear in its unknowns: long sides
+    col = p + t row, short sides row = a - t col (perpendicular), t = tan of the turn from
+    the grid's rows. (p per long side, a per short side or None, t)."""
+    n_short = sum(sh is not None for sh in shorts)
+    k = 2 + n_short
+    eqs, rhs = [], []
+    for idx, (r_pts, c_pts) in enumerate(longs):
+        a = np.zeros((len(r_pts), k + 1))
+        a[:, idx], a[:, k] = 1.0, r_pts
+        eqs.append(a)
+        rhs.append(c_pts)
+    col = 2
+    for sh in shorts:
+        if sh is None:
+            continue
+        a = np.zeros((len(sh[0]), k + 1))
+        a[:, col], a[:, k] = 1.0, -sh[0]
+        eqs.append(a)
+        rhs.append(sh[1])
+        col += 1
+    sol = np.linalg.lstsq(np.vstack(eqs), np.concatenate(rhs), rcond=None)[0].tolist()
+    it = iter(sol[2:k])
+    return sol[:2], [None if sh is None else next(it) for sh in shorts], sol[k]
 
 
 def observe_slot(
@@ -377,12 +416,12 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
         lc, rc, far, near = reach[i]
         for (rl, out_l), (rr, out_r), is_near in ((far[0], far[1], True), (near[0], near[1], False)):
             # the long sides must both leave the bar, one at least half a short slot and the
-            # other as far or out of view after a few line widths, and neither may run on
+            # other as far or out of view after a line width, and neither may run on
             # beyond a long slot unless it leaves the view
             if not all(out or r <= len_hi for r, out in ((rl, out_l), (rr, out_r))):
                 continue
             longer, shorter, out_short = (rl, rr, out_r) if rl >= rr else (rr, rl, out_l)
-            if longer < min_side or not (shorter >= min_side or (out_short and shorter >= 4 * lw_px)):
+            if longer < min_side or not (shorter >= min_side or (out_short and shorter >= lw_px)):
                 continue
             span = int(min(longer, len_hi))
             if is_near:
@@ -395,82 +434,93 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
 
 def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None, far: _Bar | None,
              lc: slice, rc: slice, r_near: int, r_far: int) -> SlotObservation | None:
-    """Fit the seen sides' centre lines and put the slot on the ground; rows r_far..r_near
-    (inclusive) lie between the short sides."""
+    """Fit the seen sides' centre lines as one rectangle and put it on the ground; rows
+    r_far..r_near (inclusive) lie between the short sides."""
     g = grid.g
     lw_px = slot.line_width_m / g
     rows = np.arange(max(0, r_far), min(mask.shape[0], r_near + 1))
     if len(rows) < 3:
         return None
-    # long sides: v as a function of u, in cells (column of row)
-    lr, lcen, lwid = _centroids_rows(mask, rows, lc)
-    rr, rcen, rwid = _centroids_rows(mask, rows, rc)
-    fl, fr = _fit(lr, lcen), _fit(rr, rcen)
-    if fl is None or fr is None:
+    # long sides: the centroid column of each row, only in rows whose band the camera sees
+    # whole (a side cut by the view's edge has its centroid pulled inwards)
+    rows_l, rows_r = rows[seen[rows, lc].min(axis=1) > 0], rows[seen[rows, rc].min(axis=1) > 0]
+    lr, lcen, lwid = _centroids_rows(mask, rows_l, lc)
+    rr, rcen, rwid = _centroids_rows(mask, rows_r, rc)
+    if len(lr) < 3 or len(rr) < 3:
         return None
-    # the share of the rows the camera sees that hold the sides' paint
-    in_view = int((seen[rows, lc].min(axis=1) > 0).sum() + (seen[rows, rc].min(axis=1) > 0).sum())
-    fill = (len(lr) + len(rr)) / max(1.0, float(in_view))
-    if fill < SIDE_FILL:
+    side_fill = (len(lr) + len(rr)) / max(1.0, float(len(rows_l) + len(rows_r)))
+    if side_fill < SIDE_FILL:
         return None
-    # short sides: u as a function of v (row of column), inside the long sides
-    shorts = []
+    fills = [side_fill]
+    # short sides: the centroid row of each column between the long sides
+    shorts: list[tuple[np.ndarray, np.ndarray] | None] = []
+    inner = np.arange(lc.stop, rc.start)
+    pad = int(math.ceil(lw_px))
     for bar in (near, far):
         if bar is None:
             shorts.append(None)
             continue
-        inner = np.arange(lc.stop, rc.start)
-        pad = int(math.ceil(lw_px))
         rs = slice(max(0, bar.r0 - pad), min(mask.shape[0], bar.r1 + pad + 1))
         cc, cen = _centroids_cols(mask, rs, inner)
-        if len(cc) < 0.5 * len(inner):
+        if len(cc) < max(3, 0.5 * len(inner)):
             return None
-        fit = _fit(cc, cen)
-        if fit is None:
-            return None
-        shorts.append(fit)
-        fill += len(cc) / max(1, len(inner))
-    # direction: long sides' slope dv/du is -d(col)/-d(row) = d(col)/d(row) in cells ...
-    ang = [(math.atan(fl[1]), len(lr)), (math.atan(fr[1]), len(rr))]
-    # ... and a short side's d(row)/d(col) = du/dv, whose perpendicular turns the other way
-    for fit, bar in zip(shorts, (near, far)):
-        if fit is not None:
-            ang.append((-math.atan(fit[1]), bar.c1 - bar.c0))
-    delta = sum(a * n for a, n in ang) / sum(n for _, n in ang)
+        shorts.append((cc, cen))
+        fills.append(len(cc) / max(1, len(inner)))
+    longs, t_rows = [(lr, lcen), (rr, rcen)], (rows_l, rows_r)
+    (p_l, p_r), (a_n, a_f), t = _solve_rectangle(longs, shorts)
+    # once more with windows that follow the fitted sides: a fixed band clips a side that
+    # runs slanted across it and pulls its centroids (and the direction) towards the band
+    half = int(math.ceil(lw_px / 2)) + 2
+    for side, p in enumerate((p_l, p_r)):
+        r_at, cen, wid = _centroids_near(mask, t_rows[side], p + t * t_rows[side], half, True)
+        if len(r_at) >= max(3, 0.5 * len(longs[side][0])):
+            longs[side] = (r_at, cen)
+    for n, (bar, a_s) in enumerate(zip((near, far), (a_n, a_f))):
+        if bar is None or a_s is None:
+            continue
+        half_r = max(half, (bar.r1 - bar.r0 + 1) // 2 + 2)
+        c_at, cen, _ = _centroids_near(mask, inner, a_s - t * inner, half_r, False)
+        if len(c_at) >= max(3, 0.5 * len(shorts[n][0])):
+            shorts[n] = (c_at, cen)
+    (p_l, p_r), (a_n, a_f), t = _solve_rectangle(longs, shorts)
+    par = {"left": p_l, "right": p_r}
+    if a_n is not None:
+        par["near"] = a_n
+    if a_f is not None:
+        par["far"] = a_f
+    cos_d = 1.0 / math.sqrt(1.0 + t * t)
     line_px = float(np.median(np.concatenate([lwid, rwid])))
-    # the centre in cells, iterated once: the long sides' middle at the centre's row, the
-    # short sides' middle (or one short side and the nominal length) at the centre's column
-    r_c = (rows[0] + rows[-1]) / 2.0
-    for _ in range(2):
-        c_l, c_r = fl[0] + fl[1] * r_c, fr[0] + fr[1] * r_c
-        c_c = (c_l + c_r) / 2.0
-        at = [None if f is None else f[0] + f[1] * c_c for f in shorts]
-        half_len = (slot.length_m - slot.line_width_m) / 2.0 / g
-        if at[0] is not None and at[1] is not None:
-            r_c = (at[0] + at[1]) / 2.0
-        elif at[0] is not None:
-            r_c = at[0] - half_len / math.cos(delta)
-        else:
-            r_c = at[1] + half_len / math.cos(delta)
-    width_px = (c_r - c_l) * math.cos(delta) + line_px
-    width_ok = abs(width_px * g - slot.width_m) <= slot.width_tol * slot.width_m
-    length_measured = at[0] is not None and at[1] is not None
-    length_m = ((at[0] - at[1]) * math.cos(delta) + line_px) * g if length_measured else slot.length_m
-    if not width_ok or not abs(length_m - slot.length_m) <= slot.length_tol * slot.length_m:
+    half_len = (slot.length_m - slot.line_width_m) / 2.0 / g
+    # the centre line across the slot (row = a_c - t col) and along it (col = p_c + t row)
+    if "near" in par and "far" in par:
+        a_c = (par["near"] + par["far"]) / 2.0
+    elif "near" in par:
+        a_c = par["near"] - half_len / cos_d
+    else:
+        a_c = par["far"] + half_len / cos_d
+    p_c = (par["left"] + par["right"]) / 2.0
+    # where they cross: row = a_c - t (p_c + t row)
+    r_c = (a_c - t * p_c) / (1.0 + t * t)
+    c_c = p_c + t * r_c
+    width_m = ((par["right"] - par["left"]) * cos_d + line_px) * g
+    length_measured = "near" in par and "far" in par
+    length_m = ((par["near"] - par["far"]) * cos_d + line_px) * g if length_measured else slot.length_m
+    if not (abs(width_m - slot.width_m) <= slot.width_tol * slot.width_m
+            and abs(length_m - slot.length_m) <= slot.length_tol * slot.length_m):
         return None
-    u = grid.u0 - r_c * g
-    v = grid.v0 - c_c * g
-    x, y = grid.to_ground(u, v)
+    x, y = grid.to_ground(grid.u0 - r_c * g, grid.v0 - c_c * g)
     edges = SlotEdge.LEFT | SlotEdge.RIGHT
     if near is not None:
         edges |= SlotEdge.NEAR
     if far is not None:
         edges |= SlotEdge.FAR
-    n_parts = 2 + (near is not None) + (far is not None)
-    confidence = min(1.0, fill / (n_parts - 1)) * (1.0 if length_measured else 0.5)
-    yaw = grid.theta + delta
+    # the long sides count as one part, each short side as one
+    confidence = min(1.0, sum(fills) / len(fills)) * (1.0 if length_measured else 0.5)
+    # a long side's dcol/drow in cells is dv/du: t turns the slot from the grid's along axis
+    yaw = grid.theta + math.atan(t)
     yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
-    return SlotObservation(x, y, yaw, length_m, width_px * g, edges, length_measured, True, line_px * g, confidence)
+    return SlotObservation(float(x), float(y), yaw, float(length_m), float(width_m), edges, length_measured, True,
+                           line_px * g, float(confidence))
 
 
 __all__ = ["SlotConfig", "SlotEdge", "SlotObservation", "observe_slot"]
