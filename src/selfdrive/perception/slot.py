@@ -192,17 +192,21 @@ def _limits(lane: LaneConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.array(lane.white_lab_min, np.uint8), np.array(lane.white_lab_max, np.uint8)
 
 
-def _warp(bgr: np.ndarray, to_image: np.ndarray, grid: _Grid, lane: LaneConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The grid's white mask and where the camera sees the grid (both uint8 0/255)."""
+def _white(bgr: np.ndarray, to_image: np.ndarray, grid: _Grid, lane: LaneConfig) -> np.ndarray:
+    """The grid's white mask (uint8 0/255)."""
     m = to_image @ grid.ground_of_cell()
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    size = (grid.cols, grid.rows)
-    bird = cv2.warpPerspective(bgr, m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
-    h, w = bgr.shape[:2]
-    seen = cv2.warpPerspective(_ones(h, w), m, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    bird = cv2.warpPerspective(bgr, m, (grid.cols, grid.rows), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
     lo, hi = _limits(lane)
-    return cv2.inRange(cv2.cvtColor(bird, cv2.COLOR_BGR2LAB), lo, hi), seen
+    return cv2.inRange(cv2.cvtColor(bird, cv2.COLOR_BGR2LAB), lo, hi)
+
+
+def _seen(shape_px: tuple[int, int], to_image: np.ndarray, grid: _Grid) -> np.ndarray:
+    """Where the camera sees the grid's cells (uint8 0/255)."""
+    m = to_image @ grid.ground_of_cell()
+    return cv2.warpPerspective(_ones(*shape_px), m, (grid.cols, grid.rows),
+                               flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=0)
 
 
 def _direction(mask: np.ndarray) -> float | None:
@@ -361,12 +365,14 @@ def observe_slot(
     pivot = ((x_lo + x_hi) / 2.0, (y_lo + y_hi) / 2.0)
     cols, rows = int(round(2 * half_v / g)), int(round(2 * half_u / g))
     to_image = model.ground_to_image
-    mask, seen = _warp(bgr, to_image, _Grid(pivot, 0.0, half_u - g / 2, half_v - g / 2, g, cols, rows), lane)
-    theta = _direction(mask)
+    # the direction from a coarse view (cells twice the size): the fine one is turned by it
+    g2 = 2.0 * g
+    coarse = _Grid(pivot, 0.0, half_u - g2 / 2, half_v - g2 / 2, g2, cols // 2, rows // 2)
+    theta = _direction(_white(bgr, to_image, coarse, lane))
     if theta is None:
         return None
     grid = _Grid(pivot, theta, half_u - g / 2, half_v - g / 2, g, cols, rows)
-    mask, seen = _warp(bgr, to_image, grid, lane)
+    mask, seen = _white(bgr, to_image, grid, lane), _seen((h, w), to_image, grid)
     lw_px = slot.line_width_m / g
     bars = _bars(mask, seen, (1 - slot.width_tol) * slot.width_m / g, (1 + slot.width_tol) * slot.width_m / g,
                  int(math.ceil(4 * lw_px)), END_TOL_LINES * lw_px)
