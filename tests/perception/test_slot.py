@@ -83,6 +83,11 @@ def approaches() -> list[tuple[int, float, Truth, SlotObservation | None]]:
 def test_a_slot_wholly_in_view_is_placed_within_1_5_cm_and_2_deg(approaches):
     whole = [(t, o) for _, _, t, o in approaches if t.in_view]
     assert len(whole) >= 20  # the sample does hold frames with the whole slot in view
+    assert all(o is not None for _, o in whole)
+    centre_err = [math.hypot(o.x_m - t.x_m, o.y_m - t.y_m) for t, o in whole]
+    yaw_err = [yaw_error_deg(o.yaw_rad, t.yaw_rad) for t, o in whole]
+    # typical frames are far better than the bound: a regression shows here first
+    assert float(np.median(centre_err)) <= 0.004 and float(np.median(yaw_err)) <= 0.5
     for truth, obs in whole:
         assert obs is not None
         assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.015

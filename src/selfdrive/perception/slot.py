@@ -113,6 +113,8 @@ class SlotObservation:
     left), in -pi/2..pi/2. ``length_m`` (along the long axis) and ``width_m`` are outer
     sizes, measured where ``length_measured`` / ``width_measured`` say so and the nominal
     ones otherwise; with one short side seen, the centre is half the nominal length from it.
+    (A slot is reported only with both long sides seen, so the width is always measured
+    today; the flag is there for a slot whose outer side is outside the image.)
     ``confidence`` in 0..1 is the share of the seen sides' paint found, halved when a short
     side is missing.
     """
