@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,34 +121,37 @@ def test_the_slot_is_seen_on_most_approach_frames(approaches):
     assert seen >= 0.7 * len(approaches)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_lane_only_worlds_show_no_slot(seed):
-    gw = generate_world(seed, "lane")
+def slots_seen_along(kind: str, seed: int, places: Callable[[World], list[float]]) -> list[str]:
+    """Where on a generated world's route (robot up to 3 cm and 5 deg off the lane, the
+    scenario's disturbances) a slot is reported."""
+    gw = generate_world(seed, kind)
     world = World.from_spec(gw.world_spec)
     renderer = Renderer(world)
     dist = disturbances_of(gw.scenario)
     rng = np.random.default_rng(seed)
-    for s in np.arange(0.0, world.route.length_m - 1.0, 0.3):
-        frame = renderer.render(robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5)), 0.0,
-                                dist, rng)
-        assert observe_slot(frame, LANE, CAM) is None, f"lane-{seed} at s {s:.2f}"
+    found = []
+    for s in places(world):
+        pose = robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5))
+        if observe_slot(renderer.render(pose, 0.0, dist, rng), LANE, CAM) is not None:
+            found.append(f"{kind}-{seed} at s {s:.2f}")
+    return found
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_lane_only_worlds_show_no_slot(seed):
+    assert slots_seen_along("lane", seed, lambda w: list(np.arange(0.0, w.route.length_m - 1.0, 0.3))) == []
+
+
+def crosswalk_and_junction(world: World) -> list[float]:
+    (cw,) = world.objects_of(Crosswalk)
+    (inter,) = world.objects_of(Intersection)
+    return [*np.arange(cw.stop_line_s_m - 1.3, cw.s_m + cw.length_m, 0.1),
+            *np.arange(inter.s_m - 1.2, inter.s_m + 0.2, 0.1)]
 
 
 @pytest.mark.parametrize("seed", [0, 5, 7])
 def test_the_stop_line_crosswalk_and_intersection_are_no_slot(seed):
-    gw = generate_world(seed, "mission")
-    world = World.from_spec(gw.world_spec)
-    renderer = Renderer(world)
-    dist = disturbances_of(gw.scenario)
-    rng = np.random.default_rng(seed)
-    (cw,) = world.objects_of(Crosswalk)
-    (inter,) = world.objects_of(Intersection)
-    places = [*np.arange(cw.stop_line_s_m - 1.3, cw.s_m + cw.length_m, 0.1),
-              *np.arange(inter.s_m - 1.2, inter.s_m + 0.2, 0.1)]
-    for s in places:
-        frame = renderer.render(robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5)), 0.0,
-                                dist, rng)
-        assert observe_slot(frame, LANE, CAM) is None, f"mission-{seed} at s {s:.2f}"
+    assert slots_seen_along("mission", seed, crosswalk_and_junction) == []
 
 
 def slot_world(offset_m: float) -> tuple[World, ParkingSlot]:
