@@ -104,21 +104,29 @@ def test_a_slot_wholly_in_view_is_placed_within_1_5_cm_and_2_deg(approaches):
 def test_a_slot_partly_in_view_says_which_sizes_it_assumed(approaches):
     partial = [(t, o) for _, _, t, o in approaches if not t.in_view and o is not None]
     assert len(partial) >= 10
+    nominal = SlotConfig()
     for truth, obs in partial:
-        both_short = SlotEdge.NEAR in obs.edges and SlotEdge.FAR in obs.edges
-        assert obs.length_measured == both_short
+        assert obs.length_measured == (SlotEdge.NEAR | SlotEdge.FAR in obs.edges)
+        assert obs.width_measured == (SlotEdge.LEFT | SlotEdge.RIGHT in obs.edges)
+        # the slot's inner long side (left of a slot on the right) is always seen
+        assert SlotEdge.LEFT in obs.edges
         if not obs.length_measured:
-            assert obs.length_m == SlotConfig().length_m
-            assert obs.confidence <= 0.5
-        # the assumed length misplaces the centre by half its error (the slots are 0.42 to 0.48 m)
-        slack = abs(truth.length_m - obs.length_m) / 2.0
-        assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.01 + slack
+            assert obs.length_m == nominal.length_m
+        if not obs.width_measured:
+            assert obs.width_m == nominal.width_m
+        assert obs.confidence <= (1.0 if obs.length_measured and obs.width_measured else 0.5)
+        # an assumed size misplaces the centre by half its error (slots are 0.42..0.48 by 0.28..0.32)
+        slack = math.hypot(truth.length_m - obs.length_m, truth.width_m - obs.width_m) / 2.0
+        assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.005 + slack
         assert yaw_error_deg(obs.yaw_rad, truth.yaw_rad) <= 2.0
+    # the sample holds both kinds: a short side and the outer long side out of view
+    assert any(not o.length_measured for _, o in partial)
+    assert any(not o.width_measured for _, o in partial)
 
 
 def test_the_slot_is_seen_on_most_approach_frames(approaches):
     seen = sum(o is not None for *_, o in approaches)
-    assert seen >= 0.7 * len(approaches)
+    assert seen >= 0.9 * len(approaches)
 
 
 def slots_seen_along(kind: str, seed: int, places: Callable[[World], list[float]]) -> list[str]:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -48,6 +49,12 @@ from selfdrive.perception.road import _runs
 GAP_CELLS = 2
 #: A long side is seen where its band holds white in this share of the rows it should span.
 SIDE_FILL = 0.7
+#: The sides' measured paint width, in nominal line widths, lies in this range (far rows
+#: blur it wider).
+LINE_RANGE = (0.4, 2.5)
+#: A short side whose outer end is outside the view must show this share of the nominal
+#: width (past the lane's edge line, which runs 0.05 m left of the lesson's slot centre).
+CUT_MIN_FRAC = 0.5
 #: The bars' ends of one slot agree to this many line widths.
 END_TOL_LINES = 2.0
 
@@ -113,10 +120,10 @@ class SlotObservation:
     left), in -pi/2..pi/2. ``length_m`` (along the long axis) and ``width_m`` are outer
     sizes, measured where ``length_measured`` / ``width_measured`` say so and the nominal
     ones otherwise; with one short side seen, the centre is half the nominal length from it.
-    (A slot is reported only with both long sides seen, so the width is always measured
-    today; the flag is there for a slot whose outer side is outside the image.)
-    ``confidence`` in 0..1 is the share of the seen sides' paint found, halved when a short
-    side is missing.
+    With the outer long side outside the image, the centre is half the nominal width from
+    the inner one.
+    ``confidence`` in 0..1 is the share of the seen sides' paint found, halved for each
+    size assumed.
     """
 
     x_m: float
@@ -180,6 +187,7 @@ class _Bar:
     r1: int  # last (nearest) row, inclusive
     c0: int  # first column
     c1: int  # end column, exclusive
+    cut: bool = False  # its outer end is outside the camera's view
 
 
 @lru_cache(maxsize=8)
@@ -229,34 +237,38 @@ def _direction(mask: np.ndarray) -> float | None:
     return math.atan2(total.imag, total.real) / 4.0
 
 
-def _bars(mask: np.ndarray, seen: np.ndarray, lo_px: float, hi_px: float, max_rows: int, tol_px: float) -> list[_Bar]:
-    """Groups of rows whose white runs are about as long as the slot is wide."""
+def _bars(mask: np.ndarray, seen: np.ndarray, lo_px: float, hi_px: float, cut_lo_px: float, max_rows: int,
+          outer_right: bool) -> list[_Bar]:
+    """Groups of rows whose white runs are about as long as the slot is wide, or (``cut``)
+    whose outer end leaves the camera's view after at least ``cut_lo_px``."""
     # a far short side is a row or two of cells near the threshold: noise breaks it, and a
     # gap of up to half a line width is closed (crosswalk stripes stand a line width apart)
     closed = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _CLOSE_KERNEL)
     r, c0, c1 = _runs(closed > 0)
     n = c1 - c0
-    keep = (n >= lo_px) & (n <= hi_px)
+    keep = (n >= min(lo_px, cut_lo_px)) & (n <= hi_px)
     r, c0, c1 = r[keep], c0[keep], c1[keep]
     cols = mask.shape[1]
-    # a run that reaches the view's edge may be longer than it looks: not a measured side
-    inside = (c0 > 0) & (c1 < cols)
-    left_seen = seen[r, np.maximum(c0 - 1, 0)] > 0
-    right_seen = seen[r, np.minimum(c1, cols - 1)] > 0
-    ok = inside & left_seen & right_seen
+    # an end is seen where the cell beyond it is in view: a run that reaches the view's edge
+    # may be longer than it looks
+    left_seen = (c0 > 0) & (seen[r, np.maximum(c0 - 1, 0)] > 0)
+    right_seen = (c1 < cols) & (seen[r, np.minimum(c1, cols - 1)] > 0)
+    inner_seen, outer_seen = (left_seen, right_seen) if outer_right else (right_seen, left_seen)
+    ok = inner_seen & (outer_seen | (c1 - c0 >= cut_lo_px))
+    cut = ~outer_seen
     # runs in neighbouring rows that overlap by most of the shorter are one bar: its ends
     # blur differently row by row (the far rows, a noisy corner), so the bar spans their union
-    groups: list[list[int]] = []  # [first row, last row, c0, c1]
-    for ri, a, b in zip(r[ok].tolist(), c0[ok].tolist(), c1[ok].tolist()):
+    groups: list[list[int]] = []  # [first row, last row, c0, c1, cut]
+    for ri, a, b, k in zip(r[ok].tolist(), c0[ok].tolist(), c1[ok].tolist(), cut[ok].tolist()):
         for grp in groups:
             overlap = min(b, grp[3]) - max(a, grp[2])
             if 0 < ri - grp[1] <= GAP_CELLS + 1 and overlap >= 0.7 * min(b - a, grp[3] - grp[2]):
-                grp[1], grp[2], grp[3] = ri, min(a, grp[2]), max(b, grp[3])
+                grp[1], grp[2], grp[3], grp[4] = ri, min(a, grp[2]), max(b, grp[3]), grp[4] or k
                 break
         else:
-            groups.append([ri, ri, a, b])
-    bars = [_Bar(*grp) for grp in groups if grp[1] - grp[0] + 1 <= max_rows and grp[3] - grp[2] <= hi_px]
-    return bars
+            groups.append([ri, ri, a, b, k])
+    return [_Bar(r0, r1, a, b, bool(k)) for r0, r1, a, b, k in groups
+            if r1 - r0 + 1 <= max_rows and b - a <= hi_px and (k or b - a >= lo_px)]
 
 
 def _side_reach(mask: np.ndarray, seen: np.ndarray, cols: slice, start: int, step: int) -> tuple[int, bool]:
@@ -323,31 +335,28 @@ def _centroids_near(mask: np.ndarray, at: np.ndarray, pred: np.ndarray, half: in
     return at[ok].astype(np.float64), cen, cnt[ok]
 
 
-def _solve_rectangle(longs: list[tuple[np.ndarray, np.ndarray]], shorts: list[tuple[np.ndarray, np.ndarray] | None]
-                     ) -> tuple[list[float], list[float | None], float]:
+def _solve_rectangle(longs: list[tuple[np.ndarray, np.ndarray] | None],
+                     shorts: list[tuple[np.ndarray, np.ndarray] | None]) -> tuple[list[float | None], float]:
     """One rectangle through the sides' centroids, linear in its unknowns: long sides
-    col = p + t row, short sides row = a - t col (perpendicular), t = tan of the turn from
-    the grid's rows. (p per long side, a per short side or None, t)."""
-    n_short = sum(sh is not None for sh in shorts)
-    k = 2 + n_short
+    (left, right) col = p + t row, short sides (near, far) row = a - t col (perpendicular),
+    t = tan of the turn from the grid's rows. ([p_left, p_right, a_near, a_far], each None
+    for a side not seen; t)."""
+    sides = [*longs, *shorts]
+    k = sum(sd is not None for sd in sides)
     eqs, rhs = [], []
-    for idx, (r_pts, c_pts) in enumerate(longs):
-        a = np.zeros((len(r_pts), k + 1))
-        a[:, idx], a[:, k] = 1.0, r_pts
-        eqs.append(a)
-        rhs.append(c_pts)
-    col = 2
-    for sh in shorts:
-        if sh is None:
+    col = 0
+    for n, sd in enumerate(sides):
+        if sd is None:
             continue
-        a = np.zeros((len(sh[0]), k + 1))
-        a[:, col], a[:, k] = 1.0, -sh[0]
+        at, cen = sd
+        a = np.zeros((len(at), k + 1))
+        a[:, col], a[:, k] = 1.0, (at if n < 2 else -at)
         eqs.append(a)
-        rhs.append(sh[1])
+        rhs.append(cen)
         col += 1
     sol = np.linalg.lstsq(np.vstack(eqs), np.concatenate(rhs), rcond=None)[0].tolist()
-    it = iter(sol[2:k])
-    return sol[:2], [None if sh is None else next(it) for sh in shorts], sol[k]
+    it = iter(sol[:k])
+    return [None if sd is None else next(it) for sd in sides], sol[k]
 
 
 def observe_slot(
@@ -377,42 +386,57 @@ def observe_slot(
     mask, seen = _white(bgr, to_image, grid, lane), _seen((h, w), to_image, grid)
     lw_px = slot.line_width_m / g
     bars = _bars(mask, seen, (1 - slot.width_tol) * slot.width_m / g, (1 + slot.width_tol) * slot.width_m / g,
-                 int(math.ceil(4 * lw_px)), END_TOL_LINES * lw_px)
+                 CUT_MIN_FRAC * slot.width_m / g, int(math.ceil(4 * lw_px)), expect_right)
     best: tuple[float, SlotObservation] | None = None
-    for cand in _candidates(mask, seen, bars, grid, slot):
+    for cand in _candidates(mask, seen, bars, grid, slot, expect_right):
         if best is None or cand[0] > best[0]:
             best = cand
     return None if best is None else best[1]
 
 
-def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Grid, slot: SlotConfig):
+def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Grid, slot: SlotConfig,
+                outer_right: bool) -> Iterator[tuple[float, SlotObservation]]:
+    """Every slot the bars make, with a score (whole slots first)."""
     g = grid.g
     lw_px = slot.line_width_m / g
     band_px = int(math.ceil(lw_px)) + 2
     len_lo, len_hi = (1 - slot.length_tol) * slot.length_m / g, (1 + slot.length_tol) * slot.length_m / g
     tol = END_TOL_LINES * lw_px
-    # how each bar's ends continue: towards the far (up) and near (down) rows
+    inner_idx = 0 if outer_right else 1
+    # how each bar's ends continue: towards the far (up) and near (down) rows; a cut bar's
+    # outer end is not looked at
     reach = []
     for b in bars:
         lc = slice(max(0, b.c0 - 1), b.c0 + band_px)
         rc = slice(b.c1 - band_px, min(mask.shape[1], b.c1 + 1))
-        far = (_side_reach(mask, seen, lc, b.r0 - 1, -1), _side_reach(mask, seen, rc, b.r0 - 1, -1))
-        near = (_side_reach(mask, seen, lc, b.r1 + 1, 1), _side_reach(mask, seen, rc, b.r1 + 1, 1))
-        reach.append((lc, rc, far, near))
+        bands = [lc, rc]
+        if b.cut:
+            bands[1 - inner_idx] = None
+        far = [None if c is None else _side_reach(mask, seen, c, b.r0 - 1, -1) for c in bands]
+        near = [None if c is None else _side_reach(mask, seen, c, b.r1 + 1, 1) for c in bands]
+        reach.append((bands, far, near))
     used: set[int] = set()
-    # whole slots: a near bar and a far bar joined by both long sides
+    # whole slots: a near bar and a far bar joined by their long sides
     for i, bn in enumerate(bars):
         for j, bf in enumerate(bars):
-            if bf.r1 >= bn.r0 or abs(bf.c0 - bn.c0) > tol or abs(bf.c1 - bn.c1) > tol:
+            if bf.r1 >= bn.r0:
+                continue
+            # the inner ends agree, and the outer ones too where both are in view (the view's
+            # edge may cut one short side and not the other)
+            ends = [(bf.c0, bn.c0), (bf.c1, bn.c1)]
+            if bn.cut or bf.cut:
+                ends = [ends[inner_idx]]
+            if any(abs(e - f) > tol for e, f in ends):
                 continue
             span = (bn.r0 + bn.r1) / 2 - (bf.r0 + bf.r1) / 2 + lw_px
             if not len_lo <= span <= len_hi:
                 continue
-            gap = bn.r0 - bf.r1 - 1
-            lc, rc, far, _ = reach[i]
-            if min(far[0][0], far[1][0]) < SIDE_FILL * gap:
+            # the inner long side runs from the near bar to the far one
+            r_in = reach[i][1][inner_idx]
+            if r_in is None or r_in[0] < SIDE_FILL * (bn.r0 - bf.r1 - 1):
                 continue
-            obs = _measure(mask, seen, grid, slot, bn, bf, lc, rc, bn.r0 - 1, bf.r1 + 1)
+            bands = reach[j][0] if bn.cut else reach[i][0]
+            obs = _measure(mask, seen, grid, slot, bn, bf, bands, bn.r0 - 1, bf.r1 + 1)
             if obs is not None:
                 used.update((i, j))
                 yield 2.0 + obs.confidence, obs
@@ -421,29 +445,41 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
     for i, b in enumerate(bars):
         if i in used:
             continue
-        lc, rc, far, near = reach[i]
-        for (rl, out_l), (rr, out_r), is_near in ((far[0], far[1], True), (near[0], near[1], False)):
-            # the long sides must both leave the bar, one at least half a short slot and the
-            # other as far or out of view after a line width, and neither may run on
-            # beyond a long slot unless it leaves the view
-            if not all(out or r <= len_hi for r, out in ((rl, out_l), (rr, out_r))):
+        bands, far, near = reach[i]
+        for leaving, back, is_near in ((far, near, True), (near, far, False)):
+            sides = [r for r in leaving if r is not None]
+            # the long sides must leave the bar and may not run on beyond a long slot unless
+            # they leave the view ...
+            if not all(out or r <= len_hi for r, out in sides):
                 continue
-            longer, shorter, out_short = (rl, rr, out_r) if rl >= rr else (rr, rl, out_l)
-            if longer < min_side or not (shorter >= min_side or (out_short and shorter >= lw_px)):
-                continue
+            if b.cut:
+                # ... the one side seen leaves it at a corner (no line carrying on the other
+                # way), for at least half a short slot or until it leaves the view
+                (r_in, out_in), (r_back, _) = sides[0], back[inner_idx]
+                if r_back > 2 * lw_px or not (r_in >= min_side or (out_in and r_in >= 4 * lw_px)):
+                    continue
+                longer = r_in
+            else:
+                # ... one at least half a short slot, the other as far or out of view after a
+                # line width
+                (rl, out_l), (rr, out_r) = sides
+                longer, shorter, out_short = (rl, rr, out_r) if rl >= rr else (rr, rl, out_l)
+                if longer < min_side or not (shorter >= min_side or (out_short and shorter >= lw_px)):
+                    continue
             span = int(min(longer, len_hi))
             if is_near:
-                obs = _measure(mask, seen, grid, slot, b, None, lc, rc, b.r0 - 1, b.r0 - span)
+                obs = _measure(mask, seen, grid, slot, b, None, bands, b.r0 - 1, b.r0 - span)
             else:
-                obs = _measure(mask, seen, grid, slot, None, b, lc, rc, b.r1 + span, b.r1 + 1)
+                obs = _measure(mask, seen, grid, slot, None, b, bands, b.r1 + span, b.r1 + 1)
             if obs is not None:
-                yield 1.0 + obs.confidence, obs
+                yield (0.5 if b.cut else 1.0) + obs.confidence, obs
 
 
 def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, near: _Bar | None, far: _Bar | None,
-             lc: slice, rc: slice, r_near: int, r_far: int) -> SlotObservation | None:
+             bands: list[slice | None], r_near: int, r_far: int) -> SlotObservation | None:
     """Fit the seen sides' centre lines as one rectangle and put it on the ground; rows
-    r_far..r_near (inclusive) lie between the short sides."""
+    r_far..r_near (inclusive) lie between the short sides, ``bands`` are the long sides'
+    columns (left, right; None for a side out of view)."""
     g = grid.g
     lw_px = slot.line_width_m / g
     rows = np.arange(max(0, r_far), min(mask.shape[0], r_near + 1))
@@ -451,19 +487,32 @@ def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, 
         return None
     # long sides: the centroid column of each row, only in rows whose band the camera sees
     # whole (a side cut by the view's edge has its centroid pulled inwards)
-    rows_l, rows_r = rows[seen[rows, lc].min(axis=1) > 0], rows[seen[rows, rc].min(axis=1) > 0]
-    lr, lcen, lwid = _centroids_rows(mask, rows_l, lc)
-    rr, rcen, rwid = _centroids_rows(mask, rows_r, rc)
-    if len(lr) < 3 or len(rr) < 3:
-        return None
-    side_fill = (len(lr) + len(rr)) / max(1.0, float(len(rows_l) + len(rows_r)))
+    longs: list[tuple[np.ndarray, np.ndarray] | None] = []
+    long_rows: list[np.ndarray | None] = []
+    widths, found, in_view = [], 0, 0
+    for band in bands:
+        if band is None:
+            longs.append(None)
+            long_rows.append(None)
+            continue
+        rs = rows[seen[rows, band].min(axis=1) > 0]
+        at, cen, wid = _centroids_rows(mask, rs, band)
+        if len(at) < 3:
+            return None
+        longs.append((at, cen))
+        long_rows.append(rs)
+        widths.append(wid)
+        found, in_view = found + len(at), in_view + len(rs)
+    side_fill = found / max(1.0, float(in_view))
     if side_fill < SIDE_FILL:
         return None
     fills = [side_fill]
-    # short sides: the centroid row of each column between the long sides
-    shorts: list[tuple[np.ndarray, np.ndarray] | None] = []
-    inner = np.arange(lc.stop, rc.start)
+    # short sides: the centroid row of each column between the long sides (or the bar's end)
+    lo = bands[0].stop if bands[0] is not None else (near or far).c0
+    hi = bands[1].start if bands[1] is not None else (near or far).c1
+    inner = np.arange(lo, hi)
     pad = int(math.ceil(lw_px))
+    shorts: list[tuple[np.ndarray, np.ndarray] | None] = []
     for bar in (near, far):
         if bar is None:
             shorts.append(None)
@@ -474,61 +523,81 @@ def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, 
             return None
         shorts.append((cc, cen))
         fills.append(len(cc) / max(1, len(inner)))
-    longs, t_rows = [(lr, lcen), (rr, rcen)], (rows_l, rows_r)
-    (p_l, p_r), (a_n, a_f), t = _solve_rectangle(longs, shorts)
+    par, t = _solve_rectangle(longs, shorts)
     # once more with windows that follow the fitted sides: a fixed band clips a side that
     # runs slanted across it and pulls its centroids (and the direction) towards the band
     half = int(math.ceil(lw_px / 2)) + 2
-    for side, p in enumerate((p_l, p_r)):
-        r_at, cen, wid = _centroids_near(mask, t_rows[side], p + t * t_rows[side], half, True)
-        if len(r_at) >= max(3, 0.5 * len(longs[side][0])):
-            longs[side] = (r_at, cen)
-    for n, (bar, a_s) in enumerate(zip((near, far), (a_n, a_f))):
-        if bar is None or a_s is None:
+    for n in range(2):
+        p, rs = par[n], long_rows[n]
+        if p is None or rs is None:
+            continue
+        r_at, cen, _ = _centroids_near(mask, rs, p + t * rs, half, True)
+        if len(r_at) >= max(3, 0.5 * len(longs[n][0])):
+            longs[n] = (r_at, cen)
+    for n, bar in enumerate((near, far)):
+        a_s, sh = par[2 + n], shorts[n]
+        if bar is None or a_s is None or sh is None:
             continue
         half_r = max(half, (bar.r1 - bar.r0 + 1) // 2 + 2)
         c_at, cen, _ = _centroids_near(mask, inner, a_s - t * inner, half_r, False)
-        if len(c_at) >= max(3, 0.5 * len(shorts[n][0])):
+        if len(c_at) >= max(3, 0.5 * len(sh[0])):
             shorts[n] = (c_at, cen)
-    (p_l, p_r), (a_n, a_f), t = _solve_rectangle(longs, shorts)
-    par = {"left": p_l, "right": p_r}
-    if a_n is not None:
-        par["near"] = a_n
-    if a_f is not None:
-        par["far"] = a_f
+    (p_l, p_r, a_n, a_f), t = _solve_rectangle(longs, shorts)
     cos_d = 1.0 / math.sqrt(1.0 + t * t)
-    line_px = float(np.median(np.concatenate([lwid, rwid])))
+    line_px = float(np.median(np.concatenate(widths)))
     half_len = (slot.length_m - slot.line_width_m) / 2.0 / g
-    # the centre line across the slot (row = a_c - t col) and along it (col = p_c + t row)
-    if "near" in par and "far" in par:
-        a_c = (par["near"] + par["far"]) / 2.0
-    elif "near" in par:
-        a_c = par["near"] - half_len / cos_d
+    half_wid = (slot.width_m - slot.line_width_m) / 2.0 / g
+    # the centre line across the slot (row = a_c - t col) and along it (col = p_c + t row);
+    # a side not seen is the nominal size away from the one opposite
+    if a_n is not None and a_f is not None:
+        a_c = (a_n + a_f) / 2.0
+    elif a_n is not None:
+        a_c = a_n - half_len / cos_d
     else:
-        a_c = par["far"] + half_len / cos_d
-    p_c = (par["left"] + par["right"]) / 2.0
+        a_c = a_f + half_len / cos_d
+    if p_l is not None and p_r is not None:
+        p_c = (p_l + p_r) / 2.0
+    elif p_l is not None:
+        p_c = p_l + half_wid / cos_d
+    else:
+        p_c = p_r - half_wid / cos_d
     # where they cross: row = a_c - t (p_c + t row)
     r_c = (a_c - t * p_c) / (1.0 + t * t)
     c_c = p_c + t * r_c
-    width_m = ((par["right"] - par["left"]) * cos_d + line_px) * g
-    length_measured = "near" in par and "far" in par
-    length_m = ((par["near"] - par["far"]) * cos_d + line_px) * g if length_measured else slot.length_m
+    width_measured = p_l is not None and p_r is not None
+    length_measured = a_n is not None and a_f is not None
+    width_m = ((p_r - p_l) * cos_d + line_px) * g if width_measured else slot.width_m
+    length_m = ((a_n - a_f) * cos_d + line_px) * g if length_measured else slot.length_m
     if not (abs(width_m - slot.width_m) <= slot.width_tol * slot.width_m
             and abs(length_m - slot.length_m) <= slot.length_tol * slot.length_m):
         return None
+    if not LINE_RANGE[0] <= line_px / lw_px <= LINE_RANGE[1]:
+        return None
+    # the outline's corners are painted: where two seen sides' centre lines cross there is
+    # white (a rounded corner, the lane's line turning into a junction, is dark there)
+    for p in (p_l, p_r):
+        for a in (a_n, a_f):
+            if p is None or a is None:
+                continue
+            r_k = (a - t * p) / (1.0 + t * t)
+            c_k = int(round(p + t * r_k))
+            r_k = int(round(r_k))
+            if 1 <= r_k < mask.shape[0] - 1 and 1 <= c_k < mask.shape[1] - 1 and seen[r_k, c_k] \
+                    and not mask[r_k - 1:r_k + 2, c_k - 1:c_k + 2].any():
+                return None
     x, y = grid.to_ground(grid.u0 - r_c * g, grid.v0 - c_c * g)
-    edges = SlotEdge.LEFT | SlotEdge.RIGHT
-    if near is not None:
-        edges |= SlotEdge.NEAR
-    if far is not None:
-        edges |= SlotEdge.FAR
-    # the long sides count as one part, each short side as one
-    confidence = min(1.0, sum(fills) / len(fills)) * (1.0 if length_measured else 0.5)
+    edges = SlotEdge.NONE
+    for flag, v in ((SlotEdge.LEFT, p_l), (SlotEdge.RIGHT, p_r), (SlotEdge.NEAR, a_n), (SlotEdge.FAR, a_f)):
+        if v is not None:
+            edges |= flag
+    # the long sides count as one part, each short side as one; each size assumed halves it
+    confidence = min(1.0, sum(fills) / len(fills)) * (0.5 if not length_measured else 1.0) * (
+        0.5 if not width_measured else 1.0)
     # a long side's dcol/drow in cells is dv/du: t turns the slot from the grid's along axis
     yaw = grid.theta + math.atan(t)
     yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
-    return SlotObservation(float(x), float(y), yaw, float(length_m), float(width_m), edges, length_measured, True,
-                           line_px * g, float(confidence))
+    return SlotObservation(float(x), float(y), yaw, float(length_m), float(width_m), edges, length_measured,
+                           width_measured, line_px * g, float(confidence))
 
 
 __all__ = ["SlotConfig", "SlotEdge", "SlotObservation", "observe_slot"]
