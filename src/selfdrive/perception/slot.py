@@ -17,13 +17,17 @@ The chain per call (only while a park sign is near, not every frame):
 4. **Corners.** A bar is a short side of the slot only if both its ends carry a long side
    leaving it the same way (towards the other short side). A stop line has no white side
    at its left end, a crosswalk stripe is too narrow, the lane's lines run along the road
-   and have no such bars, and a run cut by the view's edge is not taken. Two bars whose
-   ends match and whose long sides join them are the whole slot; one bar with long sides
-   leaving it is a slot whose other short side is out of view (or too faint).
-5. **Sub-cell fit.** Each seen side's centre line is fitted through its cells' centroids;
-   the yaw is the sides' mean direction, the centre the middle of the four centre lines,
-   length and width the distances between them plus the line width. A size not measured
-   (one short side seen) is the nominal one, and the observation says so.
+   and have no such bars. Two bars whose ends match and whose long sides join them are the
+   whole slot; one bar with long sides leaving it is a slot whose other short side is out
+   of view (or too faint). A bar whose outer end leaves the camera's view (the slot's outer
+   long side is outside the image) counts with its inner corner alone, which must be a
+   corner: no line carries on past it.
+5. **Sub-cell fit.** The seen sides' centre lines are fitted as one rectangle through their
+   cells' centroids, then again in windows that follow the fitted sides; where two seen
+   sides cross there must be paint (a junction's rounded corner has none). The yaw is the
+   rectangle's, the centre its middle, length and width the distances between opposite
+   centre lines plus the line width. A size not measured is the nominal one, and the
+   observation says so.
 
 It is pure: arrays and configs in, a frozen :class:`SlotObservation` (or None) out. It
 needs no sign and no map: the slot's position comes from its own paint.
@@ -77,9 +81,11 @@ class SlotConfig:
     length_m: float = 0.45
     width_m: float = 0.30
     line_width_m: float = 0.02
-    #: Measured sides may differ from the nominal ones by this fraction.
-    length_tol: float = 0.35
-    width_tol: float = 0.35
+    #: Measured sides may differ from the nominal ones by this fraction (generated slots
+    #: vary by 7 %; a mark a quarter off the configured size is something else, such as
+    #: the stretch between a slot's side and the lane's edge line running through it).
+    length_tol: float = 0.25
+    width_tol: float = 0.25
     search_ahead_m: tuple[float, float] = (0.25, 1.45)
     #: Across the road for a slot on the right (left is positive); mirrored for the left.
     search_across_m: tuple[float, float] = (-0.60, 0.20)
@@ -461,10 +467,13 @@ def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Gri
                 longer = r_in
             else:
                 # ... one at least half a short slot, the other as far or out of view after a
-                # line width
+                # line width, both at corners (a line running on past the bar, such as the
+                # lane's edge line, is not a side of the slot)
                 (rl, out_l), (rr, out_r) = sides
                 longer, shorter, out_short = (rl, rr, out_r) if rl >= rr else (rr, rl, out_l)
                 if longer < min_side or not (shorter >= min_side or (out_short and shorter >= lw_px)):
+                    continue
+                if max(r for r, _ in back) > 2 * lw_px:
                     continue
             span = int(min(longer, len_hi))
             if is_near:
