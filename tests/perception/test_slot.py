@@ -225,3 +225,25 @@ def test_a_frame_that_is_not_bgr_is_refused(image, match):
 def test_a_slot_config_out_of_range_is_refused_naming_the_key(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SlotConfig(**kwargs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(8, 14))
+def test_along_a_whole_mission_every_slot_reported_is_the_real_one(seed):
+    gw = generate_world(seed, "mission")
+    world = World.from_spec(gw.world_spec)
+    (slot,) = world.objects_of(ParkingSlot)
+    renderer = Renderer(world)
+    dist = disturbances_of(gw.scenario)
+    rng = np.random.default_rng(seed + 100)
+    reported = 0
+    for s in np.arange(0.0, world.route.length_m - 0.3, 0.1):
+        pose = robot_pose(world, float(s), rng.uniform(-0.03, 0.03), rng.uniform(-5, 5))
+        obs = observe_slot(renderer.render(pose, 0.0, dist, rng), LANE, CAM)
+        if obs is None:
+            continue
+        reported += 1
+        truth = slot_truth(world, slot, pose)
+        assert math.hypot(obs.x_m - truth.x_m, obs.y_m - truth.y_m) <= 0.03, f"mission-{seed} at s {s:.2f}"
+        assert yaw_error_deg(obs.yaw_rad, truth.yaw_rad) <= 2.0, f"mission-{seed} at s {s:.2f}"
+    assert reported >= 3  # the approach to the slot is on the route
