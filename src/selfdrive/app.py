@@ -52,7 +52,6 @@ from selfdrive.io.base import (
     ReportsWaiting,
     check_frame_image,
 )
-from selfdrive.perception.lane import observe_lane
 from selfdrive.steps import Sink, StepRecord
 from selfdrive.types import STOP, Detection, Frame, Twist
 
@@ -182,7 +181,7 @@ class Pipeline:
             self.state = self.driver.initial_state(frame.t_s)
             self.first_t_s = frame.t_s
         self.last_t_s = frame.t_s
-        lane = observe_lane(frame.image, self.driver.cfg.lane)
+        lane = self.driver.perceive(frame.image)
         state, cmd, dbg = self.driver.step(self.state, lane, detections, frame.t_s)
         self.transitions.extend(dbg.transitions)
         extra = dict(extra) if extra else {}
