@@ -172,19 +172,37 @@ class PathFit:
         points (x, y) on it (the path point nearest each); negative behind, metres."""
         x = np.asarray(x_m, dtype=float)
         y = np.asarray(y_m, dtype=float)
-        n = math.hypot(1.0, self.b)
+        frame = self._arc_frame()
+        if frame is None:
+            return x
+        if len(frame) == 1:
+            return (x + self.b * (y - self.a_m)) / frame[0]
+        xc, yc, phi0, radius, turn = frame
+        phi = np.arctan2(y - yc, x - xc)
+        return radius * (((phi - phi0) * turn + math.pi) % (2.0 * math.pi) - math.pi)
+
+    def arc_length(self, x_m: float, y_m: float) -> float:
+        """:meth:`arc_lengths` of one point, in plain floats (a tenth of the time)."""
+        frame = self._arc_frame()
+        if frame is None:
+            return float(x_m)
+        if len(frame) == 1:
+            return (x_m + self.b * (y_m - self.a_m)) / frame[0]
+        xc, yc, phi0, radius, turn = frame
+        phi = math.atan2(y_m - yc, x_m - xc)
+        return radius * (((phi - phi0) * turn + math.pi) % (2.0 * math.pi) - math.pi)
+
+    def _arc_frame(self) -> tuple[float, ...] | None:
+        """What the arc lengths are measured with: (norm,) along a straight, from where it
+        crosses x = 0; (centre x, centre y, angle of the start, radius, turn) around an arc
+        (turn +1: counter-clockwise, the centre on the left); None if the arc misses x = 0."""
         if abs(self.c_1pm) < 1e-9:
-            # along the straight's direction, from where it crosses x = 0
-            return (x + self.b * (y - self.a_m)) / n
+            return (math.hypot(1.0, self.b),)
         xc, yc = -self.b / (2.0 * self.c_1pm), 1.0 / (2.0 * self.c_1pm)
         y0 = self.lateral_at(0.0)
         if y0 is None:
-            return x
-        radius = 1.0 / abs(self.curvature_1pm)
-        turn = math.copysign(1.0, self.c_1pm)  # counter-clockwise around a centre on the left
-        phi0 = math.atan2(y0 - yc, -xc)
-        phi = np.arctan2(y - yc, x - xc)
-        return radius * (((phi - phi0) * turn + math.pi) % (2.0 * math.pi) - math.pi)
+            return None
+        return xc, yc, math.atan2(y0 - yc, -xc), 1.0 / abs(self.curvature_1pm), math.copysign(1.0, self.c_1pm)
 
     def as_dict(self) -> dict[str, float]:
         return {"a_m": round(self.a_m, 5), "b": round(self.b, 5), "c_1pm": round(self.c_1pm, 5)}

@@ -160,6 +160,108 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return row, starts - base, ends - base
 
 
+def _scan(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The runs of line colour in the scanned rows: (mask row, first sample, end sample
+    exclusive); mask rows 0..n-1 are the scanned rows' yellow, n..2n-1 their white.
+
+    Each scanned row is smoothed along itself (a 3 px box: noise of sigma 4 drops below
+    2.5), then every step-th column (pixel ``step // 2 + j step``) is converted to LAB and
+    thresholded. A run cut by the image's side, one narrower than ``MIN_RUN_PX`` and every
+    run of a row crossed by more than ``MAX_RUNS_PER_ROW`` marks of one colour (a pattern,
+    not painted lines) are left out. :func:`_scan_reference` is the plain computation.
+    """
+    n_rows, step = len(geo.rows_px), geo.col_step
+    n_cols = bgr.shape[1] // step
+    smooth = cv2.blur(bgr[geo.rows_px], (3, 1))
+    # the sampled columns as one contiguous band (a copy of a strided view: cheaper than a resize)
+    band = np.ascontiguousarray(smooth[:, step // 2: n_cols * step: step])
+    lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
+    masks = np.empty((2 * n_rows, n_cols), np.uint8)
+    lo_y, hi_y, lo_w, hi_w = _limits(lane)
+    cv2.inRange(lab, lo_y, hi_y, dst=masks[:n_rows])
+    cv2.inRange(lab, lo_w, hi_w, dst=masks[n_rows:])
+    r, c0, c1 = _runs(masks)
+    keep = (c0 > 0) & (c1 < n_cols)
+    if step < MIN_RUN_PX:
+        keep &= (c1 - c0) * step >= MIN_RUN_PX
+    r, c0, c1 = r[keep], c0[keep], c1[keep]
+    counts = np.bincount(r, minlength=2 * n_rows)
+    if counts.max(initial=0) > MAX_RUNS_PER_ROW:
+        calm = counts[r] <= MAX_RUNS_PER_ROW
+        r, c0, c1 = r[calm], c0[calm], c1[calm]
+    return r, c0, c1
+
+
+def _scan_reference(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_scan` as first written, one step after the other (the tests hold the fast
+    path to it)."""
+    n_rows, step = len(geo.rows_px), geo.col_step
+    n_cols = bgr.shape[1] // step
+    smooth = cv2.blur(bgr[geo.rows_px], (3, 1))
+    # INTER_NEAREST_EXACT picks pixel step // 2 + j step
+    band = cv2.resize(smooth[:, : n_cols * step], (n_cols, n_rows), interpolation=cv2.INTER_NEAREST_EXACT)
+    lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
+    lo_y, hi_y, lo_w, hi_w = _limits(lane)
+    masks = np.concatenate([cv2.inRange(lab, lo_y, hi_y), cv2.inRange(lab, lo_w, hi_w)])
+    runs = []
+    for i in range(2 * n_rows):
+        # the row framed by a zero on both sides: each run starts at a rise and ends at a fall
+        d = np.diff(np.concatenate([[0], (masks[i] > 0).astype(np.int8), [0]]))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            if (b - a) * step >= MIN_RUN_PX and a > 0 and b < n_cols:
+                runs.append((i, a, b))
+    out = np.array(runs, np.int64).reshape(-1, 3)
+    busy = np.bincount(out[:, 0], minlength=2 * n_rows) > MAX_RUNS_PER_ROW
+    out = out[~busy[out[:, 0]]]
+    return out[:, 0], out[:, 1], out[:, 2]
+
+
+@lru_cache(maxsize=32)
+def _ground_table(geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a run's centre lies on the ground, by scanned row and first + end sample:
+    (x, y, on the ground), each n_rows x (2 n_cols + 1). A run of samples c0 .. c1 - 1 spans
+    pixels ``c0 step + step // 2 - step / 2`` to ``(c1 - 1) step + step // 2 + step / 2``, so
+    its centre depends on c0 + c1 only."""
+    n_cols = geo.model.width_px // geo.col_step
+    step = geo.col_step
+    s = np.arange(2 * n_cols + 1, dtype=np.float64)
+    # the same sum as _on_ground_reference's e0 + e1, exact in floats
+    uc = ((s - 1.0) * step + 2 * (step // 2)) * 0.5
+    u = np.broadcast_to(uc, (len(geo.rows_f), len(s)))
+    v = np.broadcast_to(geo.rows_f[:, None], u.shape)
+    x, y, ok = geo.model.pixels_to_ground(u, v)
+    for a in (x, y, ok):
+        a.setflags(write=False)
+    return x, y, ok
+
+
+def _on_ground(geo: ScanGeometry, r: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Runs in frame pixels and on the ground: (centre column, row, x, y, on the ground,
+    width across the row in metres). The width is at the row's scale in the middle of the
+    image (with a roll the scale varies a little along the row: a width check)."""
+    step = geo.col_step
+    row = r % len(geo.rows_px)
+    s = c0 + c1
+    tx, ty, tok = _ground_table(geo)
+    uc = ((s - 1) * step + 2 * (step // 2)) * 0.5
+    cross = ((c1 - c0) * step) * geo.row_m_per_px[row]
+    return uc, geo.rows_f[row], tx[row, s], ty[row, s], tok[row, s], cross
+
+
+def _on_ground_reference(geo: ScanGeometry, r: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> tuple[np.ndarray, ...]:
+    """:func:`_on_ground` computed run by run with the camera model."""
+    step = geo.col_step
+    # sample j is pixel step // 2 + j * step and stands for the step pixels around it
+    # (pixel u spans u - 0.5 .. u + 0.5)
+    e0 = c0 * step + (step // 2 - step / 2.0)
+    e1 = (c1 - 1) * step + (step // 2 + step / 2.0)
+    uc = (e0 + e1) * 0.5
+    row = r % len(geo.rows_px)
+    v = geo.rows_f[row]
+    x, y, ok = geo.model.pixels_to_ground(uc, v)
+    return uc, v, x, y, ok, (e1 - e0) * geo.row_m_per_px[row]
+
+
 #: Tracks followed at once per colour (the line, and what might be mistaken for it).
 MAX_TRACKS = 6
 
@@ -242,6 +344,23 @@ def _weights(xs: np.ndarray, near_m: float) -> np.ndarray:
 
 
 def _solve(a_mat: np.ndarray, ys: np.ndarray, w: np.ndarray, arc_col: int | None, ridge: float) -> np.ndarray:
+    """The weighted least-squares solution of ``a_mat @ sol = ys`` (the normal equations,
+    with ``ridge`` on the arc term). OpenCV's LU solves the 3x3 or 4x4 system in a third of
+    numpy's time; :func:`_solve_reference` is the numpy computation."""
+    aw = a_mat.T * w
+    ata = aw @ a_mat
+    rhs = aw @ ys
+    if arc_col is not None and ridge:
+        ata[arc_col, arc_col] += ridge * float(w.sum())
+    ok, sol = cv2.solve(ata, rhs.reshape(-1, 1), flags=cv2.DECOMP_LU)
+    if not ok:
+        # degenerate points (all in one row, or too few for the arc): the least-norm solution
+        return np.linalg.lstsq(ata, rhs, rcond=None)[0]
+    return sol.ravel()
+
+
+def _solve_reference(a_mat: np.ndarray, ys: np.ndarray, w: np.ndarray, arc_col: int | None,
+                     ridge: float) -> np.ndarray:
     aw = a_mat * w[:, None]
     ata = aw.T @ a_mat
     if arc_col is not None:
@@ -249,7 +368,6 @@ def _solve(a_mat: np.ndarray, ys: np.ndarray, w: np.ndarray, arc_col: int | None
     try:
         return np.linalg.solve(ata, aw.T @ ys)
     except np.linalg.LinAlgError:
-        # degenerate points (all in one row, or too few for the arc): the least-norm solution
         return np.linalg.lstsq(ata, aw.T @ ys, rcond=None)[0]
 
 
@@ -330,44 +448,14 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
     n_rows = len(geo.rows_px)
     if n_rows == 0:
         return none
-    # each scanned row smoothed along itself (a 3 px box: noise of sigma 4 drops below 2.5),
-    # then every step-th column converted (INTER_NEAREST_EXACT picks pixel step // 2 + j step)
-    step = geo.col_step
-    n_cols = bgr.shape[1] // step
-    smooth = cv2.blur(bgr[geo.rows_px], (3, 1))
-    band = cv2.resize(smooth[:, : n_cols * step], (n_cols, n_rows), interpolation=cv2.INTER_NEAREST_EXACT)
-    lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
     lane_w = lane.width_m
     line_w = lane.line_width_m
-    # both colours' masks stacked: rows 0..n-1 yellow, n..2n-1 white, found in one pass
-    masks = np.empty((2 * n_rows, n_cols), np.uint8)
-    lo_y, hi_y, lo_w, hi_w = _limits(lane)
-    cv2.inRange(lab, lo_y, hi_y, dst=masks[:n_rows])
-    cv2.inRange(lab, lo_w, hi_w, dst=masks[n_rows:])
-    r, c0, c1 = _runs(masks)
-    # a run cut by the image's side has lost part of its line: its centre is not the line's
-    keep = ((c1 - c0) * step >= MIN_RUN_PX) & (c0 > 0) & (c1 < n_cols)
-    r, c0, c1 = r[keep], c0[keep], c1[keep]
-    # a row crossed by many marks of one colour shows a pattern, not painted lines
-    busy = np.bincount(r, minlength=2 * n_rows) > MAX_RUNS_PER_ROW
-    if busy.any():
-        calm = ~busy[r]
-        r, c0, c1 = r[calm], c0[calm], c1[calm]
+    r, c0, c1 = _scan(bgr, lane, geo)
     crossings: tuple[float, ...] = ()
     found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
     m = len(r)
     if m:
-        # back to frame columns: sample j is pixel step // 2 + j * step and stands for the
-        # step pixels around it (pixel u spans u - 0.5 .. u + 0.5)
-        e0 = c0 * step + (step // 2 - step / 2.0)
-        e1 = (c1 - 1) * step + (step // 2 + step / 2.0)
-        uc = (e0 + e1) * 0.5
-        row = r % n_rows
-        v = geo.rows_f[row]
-        x, y, ok = geo.model.pixels_to_ground(uc, v)
-        # the run's width across the row on the ground, at the row's scale in the middle of
-        # the image (with a roll the scale varies a little along the row: a width check)
-        cross = (e1 - e0) * geo.row_m_per_px[row]
+        uc, v, x, y, ok, cross = _on_ground(geo, r, c0, c1)
         white = r >= n_rows
         across = ok & white & (cross >= ACROSS_LANE_FRAC * lane_w)
         if across.any():
@@ -440,7 +528,8 @@ def near_fit(
     the centre (in a bend the two lines' points in one image row lie at different places
     along the lane). A short arc is a noisy measure of curvature; the memory averages many.
     """
-    sel = [(x[x <= near_m + NEAR_SPAN_M], y[x <= near_m + NEAR_SPAN_M], off) for x, y, off in lines]
+    far = near_m + NEAR_SPAN_M
+    sel = [(x[m], y[m], off) for x, y, off in lines for m in (x <= far,)]
     sel = [t for t in sel if len(t[0]) >= MIN_POINTS]
     if not sel or sum(len(t[0]) for t in sel) < ARC_POINTS + 1:
         return None, 0.0
@@ -460,4 +549,4 @@ def near_fit(
         return None, 0.0  # the stretch is no clean arc (a mark taken for a line): say nothing
     ys = np.concatenate([t[1] for t in sel])
     # the foot of the points' centroid on the centre (a short arc: the mean of their feet)
-    return centre, float(centre.arc_lengths(np.array([xs.mean()]), np.array([ys.mean()]))[0])
+    return centre, centre.arc_length(float(xs.sum()) / len(xs), float(ys.sum()) / len(ys))
