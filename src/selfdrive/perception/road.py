@@ -173,8 +173,9 @@ def _scan(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tuple[np.ndar
     n_rows, step = len(geo.rows_px), geo.col_step
     n_cols = bgr.shape[1] // step
     smooth = cv2.blur(bgr[geo.rows_px], (3, 1))
-    # the sampled columns as one contiguous band (a copy of a strided view: cheaper than a resize)
-    band = np.ascontiguousarray(smooth[:, step // 2: n_cols * step: step])
+    # INTER_NEAREST_EXACT picks pixel step // 2 + j step (measured: a third of the time of
+    # numpy's strided copy or take, a fifth of INTER_AREA's box average)
+    band = cv2.resize(smooth[:, : n_cols * step], (n_cols, n_rows), interpolation=cv2.INTER_NEAREST_EXACT)
     lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
     masks = np.empty((2 * n_rows, n_cols), np.uint8)
     lo_y, hi_y, lo_w, hi_w = _limits(lane)
@@ -197,9 +198,8 @@ def _scan_reference(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tup
     path to it)."""
     n_rows, step = len(geo.rows_px), geo.col_step
     n_cols = bgr.shape[1] // step
-    smooth = cv2.blur(bgr[geo.rows_px], (3, 1))
-    # INTER_NEAREST_EXACT picks pixel step // 2 + j step
-    band = cv2.resize(smooth[:, : n_cols * step], (n_cols, n_rows), interpolation=cv2.INTER_NEAREST_EXACT)
+    band = cv2.resize(cv2.blur(bgr[geo.rows_px], (3, 1))[:, : n_cols * step], (n_cols, n_rows),
+                      interpolation=cv2.INTER_NEAREST_EXACT)
     lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
     lo_y, hi_y, lo_w, hi_w = _limits(lane)
     masks = np.concatenate([cv2.inRange(lab, lo_y, hi_y), cv2.inRange(lab, lo_w, hi_w)])
