@@ -137,7 +137,7 @@ def test_bench_prints_each_figure_beside_its_reference_with_the_ratio(tmp_path):
     assert lines[0].startswith("machine: ") and "load average" in lines[0]
     rows = {re.sub(r" \(\d+ fps, cpu [\d.]+ ms\)$", "", m["name"]): m for m in map(BENCH_ROW.match, lines) if m}
     expected = {
-        "lane perception (strips)": "original full-frame chain",
+        "lane perception (geometric law)": "original full-frame chain",
         "closed loop, oracle": "renderer alone",
         "closed loop, signs.onnx": "renderer alone",
         "detector int8 (int8.onnx)": "detector fp32",
@@ -148,7 +148,7 @@ def test_bench_prints_each_figure_beside_its_reference_with_the_ratio(tmp_path):
         assert 0 < med <= float(m["p95"]) and 0 < rmed <= float(m["rp95"])
         assert float(m["ratio"]) == pytest.approx(rmed / med, rel=0.02, abs=0.01)
         assert m["target"].endswith(": met") or m["target"].endswith(": not met")
-    assert int(rows["lane perception (strips)"]["n"]) == 3
+    assert int(rows["lane perception (geometric law)"]["n"]) == 3
     assert int(rows["closed loop, oracle"]["n"]) == int(rows["closed loop, oracle"]["rn"]) >= 10
     img = cv2.imread(str(plot))
     assert img is not None and img.std() > 0
@@ -158,6 +158,10 @@ def test_bench_json_holds_the_same_figures_with_the_machine_load(bench_json):
     assert bench_json["machine"]["cpus"] >= 1 and len(bench_json["machine"]["load_avg_1_5_15"]) == 3
     figures = {f["key"]: f for f in bench_json["figures"]}
     assert list(figures) == ["lane", "loop_oracle", "loop_model", "detector"]
+    # the lane figure times what the driver runs each frame: road perception for the default law
+    assert figures["lane"]["measured"]["name"] == "lane perception (geometric law)"
+    assert figures["lane"]["reference"]["name"] == "original full-frame chain"
+    assert figures["lane"]["measured"]["samples"] == figures["lane"]["reference"]["samples"] == 3
     for f in figures.values():
         assert f["speedup"] == pytest.approx(f["reference"]["median_ms"] / f["measured"]["median_ms"], rel=1e-3)
         assert isinstance(f["met"], bool)

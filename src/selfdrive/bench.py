@@ -114,13 +114,15 @@ def rendered_frames(n: int) -> list[np.ndarray]:
 
 
 def lane_figure(frames: Sequence[np.ndarray], cfg: Any) -> Figure:
-    """The default law's lane perception against the original full-frame chain."""
-    from selfdrive.perception.lane import observe_lane, observe_lane_full_frame
+    """The lane perception the driver runs each frame (``Driver.perceive``: the configured
+    lane law's; road perception of both lines for the default geometric law) against the
+    original full-frame chain."""
+    from selfdrive.control.driver import Driver
+    from selfdrive.perception.lane import observe_lane_full_frame
 
-    fast, original = interleaved(
-        [lambda im: observe_lane(im, cfg.lane), lambda im: observe_lane_full_frame(im, cfg.lane)], frames
-    )
-    measured = timing("lane perception (strips)", fast)
+    driver = Driver(cfg)
+    fast, original = interleaved([driver.perceive, lambda im: observe_lane_full_frame(im, cfg.lane)], frames)
+    measured = timing(f"lane perception ({cfg.steering.law} law)", fast)
     reference = timing("original full-frame chain", original)
     fig = Figure("lane", measured, reference, f"<= {LANE_TARGET_MS} ms and >= {LANE_TARGET_SPEEDUP:g}x", None)
     met = measured.median_ms <= LANE_TARGET_MS and fig.speedup >= LANE_TARGET_SPEEDUP
