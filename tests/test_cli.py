@@ -170,3 +170,17 @@ def test_run_says_which_options_a_source_does_not_take(clip, args, message):
     result = CliRunner().invoke(main, ["run", *args, "--max-frames", "2"])
     assert result.exit_code == 2, result.output
     assert message in result.stderr
+
+
+@pytest.mark.parametrize("args", [["sim", "--no-video"], ["suite"], ["run", "--source", "frames", "--chassis", "none"]])
+def test_detector_int8_says_in_one_line_that_none_is_shipped_and_why(args, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no file called int8 here
+    (tmp_path / "frames").mkdir()
+    cv2.imwrite(str(tmp_path / "frames" / "0000.png"), np.zeros((480, 640, 3), np.uint8))
+    result = CliRunner().invoke(main, [*args, "--detector", "int8"])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.strip().splitlines() == [
+        "Error: No int8 sign model is shipped: the int8 copy measured 3.4 ms a frame against the 1.5 ms target "
+        "(docs/models.md); make one with 'python -m selfdrive.train.quantize' and give its path."
+    ]
+    assert "Traceback" not in result.output

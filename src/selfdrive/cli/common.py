@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from selfdrive.errors import ConfigError, LoopFault, SelfdriveError, SourceError
+from selfdrive.errors import ConfigError, DetectorError, LoopFault, SelfdriveError, SourceError
 from selfdrive.types import CLASS_NAMES
 
 #: Exit code for usage and input errors (bad config, missing file, unknown URI, ...).
@@ -105,10 +105,24 @@ def note_source(source: Any) -> None:
         click.echo(f"note: {note}", err=True)
 
 
+#: Why ``--detector int8`` names no model (docs/models.md, "An int8 copy").
+INT8_NOT_SHIPPED = (
+    "No int8 sign model is shipped: the int8 copy measured 3.4 ms a frame against the 1.5 ms target "
+    "(docs/models.md); make one with 'python -m selfdrive.train.quantize' and give its path."
+)
+
+
+def refuse_int8(spec: str | None) -> None:
+    """``int8`` as a detector (and no file of that name): say why there is none, exit 2."""
+    if spec is not None and spec.lower() == "int8" and not Path(spec).exists():
+        raise DetectorError(INT8_NOT_SHIPPED)
+
+
 def open_detector(spec: str | None, cfg: Any, providers: str | None = None) -> Any:
     """``none`` -> no detector; a path -> that ONNX model; default -> the shipped model if any."""
     if spec is not None and spec.lower() == "none":
         return None
+    refuse_int8(spec)
     try:
         from selfdrive.io import onnx as onnx_io
     except ImportError:  # pragma: no cover - onnxruntime is a hard dependency
@@ -135,6 +149,7 @@ def sim_detector(spec: str, cfg: Any) -> Any:
         if det is None:
             raise SourceError("No sign model is shipped yet; use --detector oracle or give a model path.")
         return det
+    refuse_int8(spec)
     if not Path(spec).exists():
         raise SourceError(f"Detector '{spec}' is neither oracle, onnx nor an existing model file.")
     return open_detector(spec, cfg)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from selfdrive.cli.common import handles_errors
+from selfdrive.cli.common import handles_errors, refuse_int8
 from selfdrive.errors import ConfigError
 
 
@@ -26,6 +26,7 @@ def _check_choices(kind: str, vehicles: str | None, detector: str, workers: int 
         if bad or not vlist:
             raise ConfigError(f"--vehicles '{vehicles}' names an unknown vehicle; use a comma-separated list of "
                               f"{', '.join(VEHICLES)}.")
+    refuse_int8(detector)
     if detector not in ("oracle", "onnx") and not Path(detector).is_file():
         raise ConfigError(f"--detector '{detector}' is neither oracle, onnx nor an existing model file.")
     if workers is not None and workers < 1:
