@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import os
+import threading
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -126,30 +127,40 @@ def model_convention(meta: Mapping[str, str], layout: Layout, path: object = "mo
     return ModelConvention(origin, pad, mapping, source)
 
 
-def letterbox_image(image_bgr: np.ndarray, lb: Letterbox, pad_value: int = STANDARD_PAD) -> np.ndarray:
+def letterbox_image(
+    image_bgr: np.ndarray, lb: Letterbox, pad_value: int = STANDARD_PAD, out: np.ndarray | None = None
+) -> np.ndarray:
     """Resize ``image_bgr`` as ``lb`` says (bilinear, as the tools) and centre it on padding of
-    grey ``pad_value`` (uint8 HxWx3, BGR)."""
-    if (image_bgr.shape[1], image_bgr.shape[0]) != (lb.resized_w_px, lb.resized_h_px):
-        resized = cv2.resize(
-            image_bgr, (lb.resized_w_px, lb.resized_h_px), interpolation=cv2.INTER_LINEAR
-        )
-    else:
-        resized = image_bgr
+    grey ``pad_value`` (uint8 HxWx3, BGR).
+
+    ``out`` is a canvas to draw into instead of a new one: ``dst_h x dst_w x 3`` uint8 whose
+    padding already holds the grey (one canvas drawn this way for the same ``lb`` and grey
+    only ever has its inside overwritten).
+    """
     if (lb.resized_w_px, lb.resized_h_px) == (lb.dst_w_px, lb.dst_h_px):
-        return np.ascontiguousarray(resized)
-    canvas = np.full((lb.dst_h_px, lb.dst_w_px, 3), pad_value, dtype=np.uint8)
-    canvas[
-        lb.pad_y_px : lb.pad_y_px + lb.resized_h_px, lb.pad_x_px : lb.pad_x_px + lb.resized_w_px
-    ] = resized
+        if (image_bgr.shape[1], image_bgr.shape[0]) == (lb.dst_w_px, lb.dst_h_px):
+            return np.ascontiguousarray(image_bgr)
+        return cv2.resize(image_bgr, (lb.resized_w_px, lb.resized_h_px), interpolation=cv2.INTER_LINEAR)
+    canvas = out if out is not None else np.full((lb.dst_h_px, lb.dst_w_px, 3), pad_value, dtype=np.uint8)
+    inside = canvas[lb.pad_y_px : lb.pad_y_px + lb.resized_h_px, lb.pad_x_px : lb.pad_x_px + lb.resized_w_px]
+    if (image_bgr.shape[1], image_bgr.shape[0]) == (lb.resized_w_px, lb.resized_h_px):
+        inside[:] = image_bgr
+    elif inside.flags.c_contiguous:  # padding above and below only: resize straight into place
+        cv2.resize(image_bgr, (lb.resized_w_px, lb.resized_h_px), dst=inside, interpolation=cv2.INTER_LINEAR)
+    else:
+        inside[:] = cv2.resize(image_bgr, (lb.resized_w_px, lb.resized_h_px), interpolation=cv2.INTER_LINEAR)
     return canvas
 
 
 def to_input_tensor(letterboxed_bgr: np.ndarray, dtype: type = np.float32) -> np.ndarray:
     """A letterboxed BGR uint8 image as the network wants it: RGB, [0, 1], NCHW, batch of one."""
-    rgb = letterboxed_bgr[:, :, ::-1].transpose(2, 0, 1)
-    tensor = np.empty((1, *rgb.shape), dtype=dtype)
-    # divided by 255 in the input's precision, as the tools do (not multiplied by 1/255)
-    np.divide(rgb, np.asarray(255.0, dtype=dtype), out=tensor[0], casting="unsafe")
+    h_px, w_px = letterboxed_bgr.shape[:2]
+    tensor = np.empty((1, 3, h_px, w_px), dtype=dtype)
+    scale = np.asarray(255.0, dtype=dtype)
+    # one contiguous plane per channel, red first; divided by 255 in the input's precision, as
+    # the tools do (not multiplied by 1/255)
+    for c, plane in enumerate(reversed(cv2.split(np.ascontiguousarray(letterboxed_bgr)))):
+        np.divide(plane, scale, out=tensor[0, c], casting="unsafe")
     return tensor
 
 
@@ -221,8 +232,26 @@ def _parse_imgsz(text: str | None) -> tuple[int, int] | None:
     return (w_px, h_px) if min(w_px, h_px) > 0 else None
 
 
-def session_options(intra_op_num_threads: int = 2) -> object:
-    """The onnxruntime session options every detector runs with (one place to tune them)."""
+#: Intra-op threads of a detector session unless told otherwise. One: measured on the 2 shared
+#: cores, the closed loop with the shipped model ran as fast or faster with one thread than with
+#: two (155-157 fps against 142-153 fps at load 5, 92-155 against 80-94 fps at load 6-8) for
+#: less CPU per frame (6.3 against 6.5-8.4 ms); the live loop's detector worker shares the
+#: cores with lane perception, and suite workers with each other. A robot with cores to spare
+#: can give more (``detector.threads``); results are the same for any count.
+DEFAULT_THREADS = 1
+
+
+def session_options(intra_op_num_threads: int = DEFAULT_THREADS, spinning: bool = False) -> object:
+    """The onnxruntime session options every detector runs with (one place to tune them).
+
+    ``intra_op_num_threads`` threads share each operator (the caller's thread is one of them);
+    one inter-op thread, sequential execution (the graph is one chain: a parallel executor
+    only adds hand-offs) and every graph optimisation (the NCHWc convolution layout is most
+    of the float model's speed). ``spinning`` lets the pool's threads busy-wait for the next
+    operator instead of sleeping: off, because after a run they would spin on the cores the
+    renderer, the lane loop and the camera need: on 2 shared cores the closed loop with the
+    shipped model and two threads ran 2.4x faster with spinning off (docs/models.md).
+    """
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -230,6 +259,7 @@ def session_options(intra_op_num_threads: int = 2) -> object:
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
     options.log_severity_level = 3
     return options
 
@@ -257,7 +287,7 @@ class OnnxDetector(Closing):
         iou: float = 0.4,
         providers: Sequence[str] | str | None = None,
         input_size: int | tuple[int, int] | None = None,
-        intra_op_num_threads: int = 2,
+        intra_op_num_threads: int = DEFAULT_THREADS,
         max_det: int = MAX_DET,
         pad_value: int | None = None,
         agnostic: bool = False,
@@ -353,6 +383,7 @@ class OnnxDetector(Closing):
             )
         self.convention = convention
         self.pad_value = convention.pad_value
+        self._canvases = threading.local()
 
     def _check_names_fit(self, shapes: list[tuple[int, ...]], names: tuple[str, ...]) -> None:
         """The metadata's class count must be what the output carries: say both when not."""
@@ -441,7 +472,13 @@ class OnnxDetector(Closing):
             )
         h_px, w_px = image_bgr.shape[:2]
         lb = letterbox_params(w_px, h_px, *self.input_size_px)
-        tensor = to_input_tensor(letterbox_image(image_bgr, lb, self.pad_value), self._input_dtype)
+        # one canvas per thread, frame size and grey: only its inside changes from frame to frame
+        key = (lb, self.pad_value)
+        canvas = getattr(self._canvases, "canvas", None)
+        if getattr(self._canvases, "key", None) != key:
+            canvas = np.full((lb.dst_h_px, lb.dst_w_px, 3), self.pad_value, dtype=np.uint8)
+            self._canvases.key, self._canvases.canvas = key, canvas
+        tensor = to_input_tensor(letterbox_image(image_bgr, lb, self.pad_value, out=canvas), self._input_dtype)
         return tensor, lb
 
     def infer(self, tensor: np.ndarray) -> np.ndarray:
