@@ -55,6 +55,20 @@ steering:
 
 signs:
   confidence: {go: 0.8, right: 0.8, park: 0.8, red: 0.8, green: 0.8, crosswalk: 0.8}
+  # reactions: seen acts on what the camera sees on the ground (the default with the geometric
+  # law); original is the JetAuto program's (box sizes, a pixel band, a fixed park: the keys
+  # marked "original" below); auto picks original with the original law, seen otherwise
+  reactions: auto
+  face_bottom_m: 0.06           # seen: height of a sign face's bottom edge above the ground
+  cue_hits: 4                   # seen: a cue counts once seen in 4 frames ...
+  cue_confirm_s: 0.2            # ... over 0.2 s ...
+  cue_spread_m: 0.05            # ... its sightings within 5 cm of their median
+  cue_gate_m: 0.25              # seen: a sighting this far from a landmark starts another
+  cue_forget_s: 1.5             # seen: an unconfirmed landmark unseen this long is forgotten
+  slow_distance_m: 0.5          # seen: slow down with the stop line this close
+  stop_gap_m: 0.2               # seen: on red, stop with the robot's centre this far before the line
+  crosswalk_clear_m: 0.15       # seen: drive slowly until this far past the crosswalk's far edge
+  right_arm_timeout_m: 2.5      # seen: an armed turn with no opening this far past the sign is dropped
   light_confirm_s: 0.0          # a light counts once seen this long ...
   light_clear_s: 0.1            # ... and is forgotten after this long unseen
   red_lost_s: 2.0               # a red stop ends at green, or after red is unseen this long
@@ -62,27 +76,29 @@ signs:
   red_window_m: null            # obey red only this far into the slow-down (null: all of it)
   red_min_area_frac: 0.0
   red_max_area_frac: 1.0
-  right_area_frac: 0.00488      # 1500 px²: a right sign this big arms the turn
+  right_area_frac: 0.00488      # original: 1500 px², a right sign this big arms the turn
   right_confirm_s: 0.0
-  right_turn_wz_radps: -0.45    # the turn's fixed rate ...
-  right_turn_radius_m: null     # ... or the rate that gives this radius at the current speed
-  right_delay_m: 0.0            # drive on this far before turning
+  right_turn_wz_radps: -0.45    # original: the turn's fixed rate ...
+  right_turn_radius_m: null     # ... or the rate that gives this radius (seen: where the line just ends)
+  right_delay_m: 0.0            # original: drive on this far before turning; seen: fallback (0 = off)
   right_min_turn_deg: 45.0      # the turn ends after at least this much turning ...
   right_end_s: 0.2              # ... once the line is back left of curve_x this long (6 frames)
   right_cooldown_s: 2.0         # no new turn this soon after one
   right_timeout_s: 8.0
-  crosswalk_band: [0.9167, 0.9583]   # rows 440..460: the nearest crosswalk is close
+  crosswalk_band: [0.9167, 0.9583]   # original: rows 440..460, the nearest crosswalk is close
   crosswalk_confirm_s: 0.15     # 5 frames at 30 Hz
-  crosswalk_distance_m: 0.4     # drive slowly this far
-  park_x_frac: 0.9375           # 600 px: the park sign is passing the right edge ...
+  crosswalk_distance_m: 0.4     # original: drive slowly this far (seen: if the far edge was not seen)
+  park_x_frac: 0.9375           # original: 600 px, the park sign is passing the right edge ...
   park_y_frac: 0.3125           # ... below row 150
   park_confirm_s: 0.0
 
 park:
   plan: auto                    # strafe (mecanum), two_arc (differential, Ackermann), or auto
-  forward_m: 0.25
+  slot_before_sign_m: 0.316     # seen: the slot's centre this far before its sign (the lesson's layout) ...
+  slot_right_of_edge_m: 0.05    # ... and this far right of the road's edge, until the painted slot is seen
+  forward_m: 0.25               # original: the fixed manoeuvre
   forward_speed_mps: 0.15
-  strafe_m: 0.25
+  strafe_m: 0.25                # original
   strafe_speed_mps: 0.15
   arc_radius_m: 0.35            # two_arc only
   reverse_speed_mps: 0.10

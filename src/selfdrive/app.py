@@ -41,7 +41,7 @@ import numpy as np
 
 from selfdrive.config import RunConfig
 from selfdrive.control.driver import Driver, DriveState, StepDebug
-from selfdrive.control.signs import Transition
+from selfdrive.control.signs import Cause, Transition
 from selfdrive.errors import FrameTimeout, LoopFault, SelfdriveError, SourceError
 from selfdrive.io.base import (
     Chassis,
@@ -181,7 +181,7 @@ class Pipeline:
             self.state = self.driver.initial_state(frame.t_s)
             self.first_t_s = frame.t_s
         self.last_t_s = frame.t_s
-        lane = self.driver.perceive(frame.image)
+        lane = self.driver.perceive(frame.image, self.state)
         state, cmd, dbg = self.driver.step(self.state, lane, detections, frame.t_s)
         self.transitions.extend(dbg.transitions)
         extra = dict(extra) if extra else {}
@@ -196,7 +196,7 @@ class Pipeline:
                           frame.index, frame.t_s, values)
             self._faulting = True
             self.faults += 1
-            state, tr = self.driver.hold(state, frame.t_s, "non-finite command")
+            state, tr = self.driver.hold(state, frame.t_s, "non-finite command", Cause.FAULT)
             own = dbg.transitions
             if tr is not None:
                 self.transitions.append(tr)
@@ -214,7 +214,8 @@ class Pipeline:
         """Put the robot into a held stop (the stop button, a camera gap); ``by`` says who."""
         if self.state is None:
             return
-        self.state, tr = self.driver.hold(self.state, t_s, reason)
+        cause = Cause.CAMERA_GAP if by == "gap" else Cause.OPERATOR
+        self.state, tr = self.driver.hold(self.state, t_s, reason, cause)
         if tr is not None:
             self.transitions.append(tr)
             self._between.append(tr)
@@ -232,7 +233,8 @@ class Pipeline:
         if by != "gap" and self.held_by == "gap":
             log.warning("resume ignored: the robot waits for the camera (a gap); it drives on once frames are back")
             return
-        self.state, tr = self.driver.resume(self.state, t_s, reason, restore=by == "gap")
+        cause = Cause.CAMERA_GAP if by == "gap" else Cause.OPERATOR
+        self.state, tr = self.driver.resume(self.state, t_s, reason, restore=by == "gap", cause=cause)
         if tr is not None:
             self.transitions.append(tr)
             self._between.append(tr)

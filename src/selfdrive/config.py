@@ -278,8 +278,6 @@ class SignsConfig:
     #: up once the robot is this far past the sign (signs stand up to 1.5 m before their
     #: junction).
     right_arm_timeout_m: float = field(default=2.5, metadata=_rng(0.0, 50.0, lo_open=True))
-    #: The turn hands over to lane keeping once the lane ahead is within this angle ...
-    right_align_deg: float = field(default=10.0, metadata=_rng(0.0, 90.0, lo_open=True))
     #: A light must be seen this long before it counts, and is forgotten after this long unseen.
     light_confirm_s: float = field(default=0.0, metadata=_rng(0.0, None))
     light_clear_s: float = field(default=0.1, metadata=_rng(0.0, None))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -359,6 +360,9 @@ class LaneObservation:
     width_px: int
     height_px: int
     road: RoadObservation | None = None
+    #: The parking slot seen in this frame (a ``perception.slot.SlotObservation``), when the
+    #: driver looked for one (only while it approaches a park sign's slot).
+    slot: Any = None
 
     def as_dict(self) -> dict[str, object]:
         out: dict[str, object] = {

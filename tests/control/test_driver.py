@@ -16,7 +16,7 @@ import pytest
 from selfdrive.config import Config, LaneConfig, config_from_dict
 from selfdrive.control.driver import Driver, DriveState, StepDebug
 from selfdrive.control.pid import PidState
-from selfdrive.control.signs import Mode, Transition
+from selfdrive.control.signs import Cause, Mode, Transition
 from selfdrive.errors import SelfdriveError
 from selfdrive.perception.lane import observe_from_strips, strip_pixels
 from selfdrive.types import STOP, Detection, LaneObservation, StripResult, Twist
@@ -532,13 +532,13 @@ def test_hold_stops_until_resumed(setup, held_from, resumes_to):
     assert run.mode is held_from
     t_hold = run.t_s
     tr = run.hold()
-    assert tr == Transition(t_hold, held_from, Mode.HELD, "operator stop")
+    assert tr == Transition(t_hold, held_from, Mode.HELD, "operator stop", Cause.OPERATOR)
     assert run.hold() is None  # holding twice reports nothing
     held = run.for_s(1.5, dets=(GREEN, PARK, RIGHT, CROSSWALK))
     held += run.for_s(0.5)  # the signs are out of sight before the operator resumes
     assert all(s.mode is Mode.HELD and s.cmd == STOP and not s.debug.transitions for s in held)
     t_resume = run.t_s
-    assert run.resume() == Transition(t_resume, Mode.HELD, resumes_to, "resumed")
+    assert run.resume() == Transition(t_resume, Mode.HELD, resumes_to, "resumed", Cause.OPERATOR)
     assert run.resume() is None
     after = run.frame(dets=None)
     assert after.mode is resumes_to
@@ -567,8 +567,9 @@ def test_resuming_with_restore_goes_back_to_what_the_hold_interrupted_with_a_fre
     run.for_s(0.5)
     # the original law's state is its PID
     run.state = dataclasses.replace(run.state, law=PidState(integral=0.3, last_measurement=0.2, last_t_s=1.0))
-    run.state, tr = run.driver.resume(run.state, run.t_s, "frames back for 0.50 s", restore=True)
-    assert tr == Transition(tr.t_s, Mode.HELD, resumes_to, "frames back for 0.50 s")
+    run.state, tr = run.driver.resume(run.state, run.t_s, "frames back for 0.50 s", restore=True,
+                                      cause=Cause.CAMERA_GAP)
+    assert tr == Transition(tr.t_s, Mode.HELD, resumes_to, "frames back for 0.50 s", Cause.CAMERA_GAP)
     assert run.state.law == PidState()
 
 

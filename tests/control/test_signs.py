@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from selfdrive.config import ClassConfidence, SignsConfig
-from selfdrive.control.signs import Debounce, Mode, SignCues, Transition, confident, cues_from_detections
+from selfdrive.control.signs import Cause, Debounce, Mode, SignCues, Transition, confident, cues_from_detections
 from selfdrive.types import Detection
 
 DEFAULT = SignsConfig()
@@ -167,8 +167,9 @@ def test_debounce_reports_how_long_the_condition_has_been_unseen():
 
 
 def test_transition_telemetry_names_the_modes_and_the_reason():
-    tr = Transition(1.23456, Mode.LANE, Mode.SLOW, "crosswalk ahead")
-    assert tr.as_dict() == {"t_s": 1.2346, "from": "lane", "to": "slow", "reason": "crosswalk ahead"}
+    tr = Transition(1.23456, Mode.LANE, Mode.SLOW, "crosswalk ahead", Cause.CROSSWALK_AHEAD)
+    assert tr.as_dict() == {"t_s": 1.2346, "from": "lane", "to": "slow", "cause": "crosswalk_ahead",
+                            "reason": "crosswalk ahead"}
 
 
 def test_every_mode_has_a_distinct_telemetry_name():

@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from selfdrive.cli import main
-from selfdrive.control.signs import Mode, Transition
+from selfdrive.control.signs import Cause, Mode, Transition
 from selfdrive.errors import ConfigError
 from selfdrive.sim.runner import SimSession, _in_order, event_kind
 from selfdrive.sim.scenario import builtin_scenarios, load_scenario
@@ -77,22 +77,27 @@ def test_an_unknown_scenario_name_lists_the_built_ins():
 
 
 @pytest.mark.parametrize(
-    "a, b, reason, kind",
+    "a, b, cause, kind",
     [
-        (Mode.LANE, Mode.SLOW, "crosswalk ahead", "crosswalk_slow"),
-        (Mode.SLOW, Mode.RED_STOP, "red light at the crosswalk", "red_stop"),
-        (Mode.RED_STOP, Mode.SLOW, "green light", "green_go"),
-        (Mode.RED_STOP, Mode.SLOW, "red light unseen for 2 s", "red_timeout"),
-        (Mode.SLOW, Mode.LANE, "crosswalk passed", "crosswalk_done"),
-        (Mode.LANE, Mode.TURN_RIGHT, "right-turn sign", "right_turn"),
-        (Mode.TURN_RIGHT, Mode.LANE, "lane re-acquired after 90 deg", "right_turn_done"),
-        (Mode.TURN_RIGHT, Mode.LANE, "right turn timed out", "right_turn_timeout"),
-        (Mode.LANE, Mode.PARKING, "park sign", "park_start"),
-        (Mode.PARKING, Mode.PARKED, "done", "parked"),
+        (Mode.LANE, Mode.SLOW, Cause.CROSSWALK_AHEAD, "crosswalk_slow"),
+        (Mode.SLOW, Mode.RED_STOP, Cause.RED_LIGHT, "red_stop"),
+        (Mode.LANE, Mode.RED_STOP, Cause.RED_LIGHT, "red_stop"),
+        (Mode.RED_STOP, Mode.SLOW, Cause.GREEN_LIGHT, "green_go"),
+        (Mode.RED_STOP, Mode.SLOW, Cause.RED_TIMEOUT, "red_timeout"),
+        (Mode.SLOW, Mode.LANE, Cause.CROSSWALK_PASSED, "crosswalk_done"),
+        (Mode.LANE, Mode.TURN_RIGHT, Cause.RIGHT_TURN, "right_turn"),
+        (Mode.SLOW, Mode.TURN_RIGHT, Cause.RIGHT_TURN, "right_turn"),
+        (Mode.TURN_RIGHT, Mode.LANE, Cause.RIGHT_TURN_DONE, "right_turn_done"),
+        (Mode.TURN_RIGHT, Mode.LANE, Cause.RIGHT_TURN_TIMEOUT, "right_turn_timeout"),
+        (Mode.LANE, Mode.PARKING, Cause.PARK_SIGN, "park_start"),
+        (Mode.PARKING, Mode.PARKED, Cause.PARKED, "parked"),
+        (Mode.LANE, Mode.HELD, Cause.CAMERA_GAP, "held"),
+        (Mode.HELD, Mode.LANE, Cause.OPERATOR, "held_to_lane"),
     ],
 )
-def test_mode_changes_have_event_names(a, b, reason, kind):
-    assert event_kind(Transition(1.0, a, b, reason)) == kind
+def test_mode_changes_have_event_names_from_their_cause(a, b, cause, kind):
+    # the reason text is for people: scoring reads the cause only
+    assert event_kind(Transition(1.0, a, b, "words that say something else: green re-acquired", cause)) == kind
 
 
 @pytest.mark.parametrize(

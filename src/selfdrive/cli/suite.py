@@ -60,10 +60,13 @@ def _check_choices(kind: str, vehicles: str | None, detector: str, workers: int 
               help="A run that takes longer (wall-clock seconds) is stopped and counted as failed.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="A selfdrive config to drive every run with (the scenarios' own overrides still apply).")
+@click.option("--oracle-noise", "oracle_noise", default=None, metavar="JITTER_PX,DROPOUT_P,FP_RATE",
+              help="Make the oracle flaky in every run: box jitter (px), the chance an object is missed, "
+                   "the chance of a false box per frame (e.g. 5,0.3,0.02).")
 @handles_errors
 def suite(paths: tuple[str, ...], n_generate: int | None, kind: str, seed: int, vehicles: str | None,
           detector_spec: str, workers: int | None, ray_address: str | None, out_dir: str, min_success: float,
-          timeout_s: float, config_path: str | None) -> None:
+          timeout_s: float, config_path: str | None, oracle_noise: str | None) -> None:
     """Run many scenarios and score them: generated worlds (--generate N) and/or scenario files,
     folders of them or built-in names (PATHS).
 
@@ -75,6 +78,9 @@ def suite(paths: tuple[str, ...], n_generate: int | None, kind: str, seed: int, 
     from selfdrive.sim import suite as S
 
     vlist = _check_choices(kind, vehicles, detector_spec, workers, min_success, timeout_s)
+    noise = S.parse_oracle_noise(oracle_noise) if oracle_noise is not None else None
+    if noise is not None and detector_spec != "oracle":
+        raise ConfigError("--oracle-noise applies to the oracle detector only.")
     if n_generate is None and not paths:
         raise ConfigError("Give scenario files or folders, or --generate N for generated worlds.")
     if n_generate is None and (vehicles is not None or kind != "lane"):
@@ -107,6 +113,8 @@ def suite(paths: tuple[str, ...], n_generate: int | None, kind: str, seed: int, 
         gen = S.generated_tasks(n_generate, kind, seed, vlist, detector, config_path, worlds)
         tasks += [S.SuiteTask(len(tasks) + t.index, t.name, t.scenario, t.origin, t.seed, t.detector,
                               t.config_path, t.world_file) for t in gen]
+    if noise is not None:
+        tasks = S.with_oracle_noise(tasks, noise, worlds)
     click.echo(f"suite: {len(tasks)} runs, detector {detector_spec}, {how}", err=True)
     t0 = time.perf_counter()
     with click.progressbar(length=len(tasks), label="suite", file=sys.stderr, show_pos=True) as bar:
@@ -116,7 +124,8 @@ def suite(paths: tuple[str, ...], n_generate: int | None, kind: str, seed: int, 
         results = backend.run(tasks, on_result)
     wall = time.perf_counter() - t0
     summary = S.SuiteSummary(len(results), sum(1 for r in results if r["success"]), wall, how)
-    info = {"detector": detector_spec, "config": config_path, "seed": seed if n_generate else None,
+    info = {"detector": detector_spec, "oracle_noise": noise, "config": config_path,
+            "seed": seed if n_generate else None,
             "kind": kind if n_generate else None, "generated": n_generate or 0, "files": list(paths),
             "title": f"selfdrive suite: {len(results)} runs, detector {detector_spec}"}
     S.write_outputs(out, results, info, summary)

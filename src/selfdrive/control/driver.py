@@ -23,6 +23,7 @@ from selfdrive.control.seen import ParkGoal, SeenState, Turn
 from selfdrive.control.signs import Cause, CueEvent, Debounce, Mode, SignCues, Transition, cues_from_detections
 from selfdrive.errors import ConfigError
 from selfdrive.perception.sightings import sightings
+from selfdrive.perception.slot import observe_slot
 from selfdrive.types import STOP, Detection, LaneObservation, Twist
 
 #: Modes a held robot can go back to (see :meth:`Driver.resume`).
@@ -120,9 +121,14 @@ class Driver:
     def initial_state(self, t_s: float = 0.0) -> DriveState:
         return DriveState(mode=Mode.LANE, mode_since_s=t_s, law=self.law.initial_state())
 
-    def perceive(self, bgr: np.ndarray) -> LaneObservation:
-        """Lane perception as this driver's lane law needs it, for one BGR frame."""
-        return self.law.perceive(bgr)
+    def perceive(self, bgr: np.ndarray, state: DriveState | None = None) -> LaneObservation:
+        """Lane perception as this driver's lane law needs it, for one BGR frame; with the
+        driver's ``state``, also the parking slot while the robot approaches one."""
+        lane = self.law.perceive(bgr)
+        if state is not None and self.reactions == "seen" and state.seen.park is not None:
+            if state.seen.park.phase == "approach":
+                lane = dataclasses.replace(lane, slot=observe_slot(bgr, self.cfg.lane, self.cfg.camera))
+        return lane
 
     # -- operator requests ------------------------------------------------------------
 
@@ -357,6 +363,7 @@ class Driver:
             sign = seen.confirmed(ss, cfg, "park") if not (state.parked_once or busy) else None
             if sign is not None:
                 target = seen.park_target(sign, odom, lane, cfg)
+                target = seen.slot_target(ss, cfg, target)
                 ss = dataclasses.replace(ss, park=None if target is None else ParkGoal(*target, "approach", t_s))
             if (ss.park is not None and not busy
                     and seen.ahead_m(odom, (ss.park.x_m, ss.park.y_m)) <= seen.PARK_START_M):
@@ -490,6 +497,10 @@ class Driver:
         pc = self.cfg.park
         odom = ss.odom
         if goal.phase == "approach":
+            # the painted slot, still in view, places the goal better than the sign
+            x, y, yaw = seen.slot_target(ss, self.cfg, (goal.x_m, goal.y_m, goal.yaw_rad))
+            goal = dataclasses.replace(goal, x_m=x, y_m=y, yaw_rad=yaw)
+            ss = dataclasses.replace(ss, park=goal)
             left = seen.ahead_m(odom, (goal.x_m, goal.y_m))
             v = seen.brake_speed(left, pc.forward_speed_mps)
             if v > 0.0:

@@ -52,6 +52,8 @@ SIGN_BEFORE_CORNER_SLACK_M = 0.1
 #: A park sign belongs to this lane when it stands on its right, up to this far out from the
 #: edge line (signs stand beside the road, not on it).
 SIGN_BESIDE_M = 0.5
+#: A slot seen this close to where the park sign places it is that sign's slot.
+SLOT_NEAR_ESTIMATE_M = 0.3
 #: Braking to a point: the speed is this gain times the distance left (1/s), at least
 #: ``CREEP_MPS`` until within ``ARRIVED_M``.
 BRAKE_GAIN_PER_S = 1.5
@@ -145,6 +147,11 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
                 x, y = odom.to_odom(corner.x_m, 0.0)
                 marks = lm.observe(marks, "corner", [(x, y, corner.inner_radius_m)], t_s, sc.cue_gate_m)
 
+    slot = lane.slot
+    if slot is not None:
+        x, y = odom.to_odom(slot.x_m, slot.y_m)
+        marks = lm.observe(marks, "slot", [(x, y, odom.yaw_rad + slot.yaw_rad)], t_s, sc.cue_gate_m)
+
     def keep(m: Landmark) -> bool:
         if t_s - m.last_t_s <= sc.cue_forget_s:
             return True
@@ -220,6 +227,19 @@ def park_target(sign: Landmark, odom: Odom, lane: LaneObservation, cfg: Config) 
     y_t = centre_y + along * sh + across * ch
     x, y = odom.to_odom(x_t, y_t)
     return x, y, odom.yaw_rad + heading
+
+
+def slot_target(st: SeenState, cfg: Config, estimate: tuple[float, float, float] | None
+                ) -> tuple[float, float, float] | None:
+    """The painted slot's centre and heading (odometry) where it was seen and confirmed near the
+    sign's estimate, else that estimate."""
+    slot = confirmed(st, cfg, "slot")
+    if slot is None or estimate is None:
+        return estimate
+    x, y = slot.position
+    if math.hypot(x - estimate[0], y - estimate[1]) > SLOT_NEAR_ESTIMATE_M:
+        return estimate
+    return x, y, slot.value
 
 
 def strafe_command(goal: ParkGoal, odom: Odom, cfg: Config) -> tuple[Twist, bool]:

@@ -13,6 +13,11 @@ At a junction with a road to the right, the lane's left line carries on while it
 - or, when the right line stops well short of the left one with nothing falling away, the
   corner is its end (the radius is then unknown).
 
+Where the lane itself bends right (tighter than a 2 m radius), its inner line leaves the view
+on the right as the robot drives and would look like one falling away: no corner is reported
+there, so junctions inside right bends are not found (the sign reactions then give the armed
+turn up after ``signs.right_arm_timeout_m``).
+
 It is pure: a :class:`~selfdrive.types.RoadObservation` in, a :class:`Corner` or None out.
 """
 
@@ -32,6 +37,8 @@ AWAY_M = 0.012
 BESIDE_M = 0.006
 #: The left line must run on at least this far past a corner (the lane carries on there).
 LEFT_BEYOND_M = 0.1
+#: A lane bending right tighter than this (1/m, a 2 m radius) shows no corners.
+MAX_RIGHT_BEND_1PM = 0.5
 #: The lane's width is measured on the right line's nearest this many points.
 NEAR_POINTS = 4
 #: The right line counts as ending when the left one runs on at least this much farther.
@@ -58,22 +65,27 @@ def right_corner(road: RoadObservation | None) -> Corner | None:
     pts = road.right.points_m
     if len(left.points_m) < 4 or len(pts) < NEAR_POINTS + 1:
         return None
-    # the left line alone (a joint fit with the right one is bent by the turning part)
+    # each right point's distance from the left line as painted (its points joined), not from
+    # a fit: in a bend both lines turn and the distance stays the lane's width; at a junction
+    # the left line carries on and the right one falls away
     lx = np.array([p[0] for p in left.points_m])
     ly = np.array([p[1] for p in left.points_m])
-    lfit, _ = fit_path(lx, ly, True)
-    gaps: list[float] = []
-    for x, y in pts:
-        yl = lfit.lateral_at(x)
-        if yl is None:
-            return None
-        gaps.append(yl - y)
+    reach = float(lx.max()) - LEFT_BEYOND_M
+    pts = tuple(p for p in pts if p[0] <= reach)
+    if len(pts) < NEAR_POINTS + 1:
+        return None
+    gaps = _distances(np.array(pts), lx, ly).tolist()
     near = sorted(gaps[:NEAR_POINTS])
     if near[-1] - near[0] > 2.0 * BESIDE_M:
         return None  # the right line does not start beside the lane: something else
     width = near[len(near) // 2]
+    lfit, _ = fit_path(lx, ly, True)
+    if lfit.curvature_1pm < -MAX_RIGHT_BEND_1PM:
+        # the lane itself bends right: its inner line leaves the view on the right and looks
+        # like one falling away (junctions inside right bends are not looked for)
+        return None
     beside = lfit.offset(-width)
-    devs = [g - width for g in gaps]  # > 0: right of where the line would run
+    devs = [g - width for g in gaps]  # > 0: farther from the left line than the lane is wide
     # the last point beside the lane before the points fall away for good
     last_beside = 0
     for i, d in enumerate(devs):
@@ -81,11 +93,12 @@ def right_corner(road: RoadObservation | None) -> Corner | None:
             last_beside = i
     if last_beside < len(pts) - 1 and devs[-1] >= AWAY_M:
         fit = _fit_turn(pts, devs, max(0, last_beside - 4), len(pts) - 1)
-        if fit is not None and left.span_m[1] >= fit[0] + LEFT_BEYOND_M:
+        if fit is not None:
             corner_x, r = fit
             yc = beside.lateral_at(corner_x)
             return Corner(corner_x, pts[last_beside][1] if yc is None else yc, r)
     # the right line ends with the left one running on
+    pts = road.right.points_m
     x_end = pts[-1][0]
     if (last_beside == len(pts) - 1 and left.span_m[1] - x_end >= END_SHORT_M
             and road.range_m[1] - x_end >= END_MARGIN_M):
@@ -115,3 +128,14 @@ def _fit_turn(pts: tuple[tuple[float, float], ...], devs: list[float], lo: int, 
     err = ((pred - d[None, :, None]) ** 2).sum(axis=1)
     i, j = np.unravel_index(int(np.argmin(err)), err.shape)
     return float(x0s[i]), float(RADII_M[j])
+
+
+def _distances(p: np.ndarray, lx: np.ndarray, ly: np.ndarray) -> np.ndarray:
+    """Each point's distance from the polyline through (lx, ly)."""
+    a = np.column_stack([lx[:-1], ly[:-1]])
+    b = np.column_stack([lx[1:], ly[1:]])
+    ab = b - a
+    ap = p[:, None, :] - a[None, :, :]
+    t = np.clip((ap * ab[None]).sum(-1) / np.maximum(1e-12, (ab * ab).sum(-1))[None], 0.0, 1.0)
+    d = ap - t[..., None] * ab[None]
+    return np.sqrt((d * d).sum(-1)).min(axis=1)

@@ -19,6 +19,7 @@ backend or on the number of workers.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import multiprocessing as mp
@@ -465,6 +466,34 @@ def file_tasks(paths: Iterable[str], detector: str, config_path: str | None,
         tasks.append(SuiteTask(i, name, {**data, "name": name}, sc.origin, seed, detector, config_path,
                                _relative(path, worlds_dir)))
     return tasks
+
+
+#: The oracle's imperfections a suite can impose on every run (scenario ``oracle`` keys).
+NOISE_KEYS = ("box_jitter_px", "dropout_p", "false_positive_rate")
+
+
+def parse_oracle_noise(text: str) -> dict[str, float]:
+    """``JITTER_PX,DROPOUT_P,FP_RATE`` (e.g. ``5,0.3,0.02``) as the scenario's oracle keys."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or values[0] < 0 or not (0 <= values[1] <= 1 and 0 <= values[2] <= 1):
+        raise ConfigError(f"--oracle-noise wants JITTER_PX,DROPOUT_P,FP_RATE (jitter >= 0, the others in 0..1), "
+                          f"got {text!r}.")
+    return dict(zip(NOISE_KEYS, values))
+
+
+def with_oracle_noise(tasks: Sequence[SuiteTask], noise: dict[str, float], worlds_dir: Path | None) -> list[SuiteTask]:
+    """The tasks with the oracle's noise set in each scenario (and its file rewritten to match)."""
+    out = []
+    for t in tasks:
+        sc = {**t.scenario, "oracle": {**dict(t.scenario.get("oracle") or {}), **noise}}
+        if worlds_dir is not None and t.world_file is not None:
+            write_scenario(worlds_dir / Path(t.world_file).name, sc)
+        out.append(dataclasses.replace(t, scenario=sc))
+    return out
 
 
 def _relative(path: Path | None, worlds_dir: Path | None) -> str | None:

@@ -1,0 +1,79 @@
+"""Odometry and landmarks: cues remembered on the ground, confirmed over frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from selfdrive.control import landmarks as lm
+from selfdrive.control.landmarks import Odom
+from selfdrive.types import Twist
+
+
+def test_odometry_straight_arc_and_strafe():
+    o = Odom().advance(Twist(0.2, 0.0, 0.0), 1.0)
+    assert (o.x_m, o.y_m, o.yaw_rad) == pytest.approx((0.2, 0.0, 0.0))
+    # a quarter circle of radius 0.5 to the right
+    v = 0.15
+    w = -v / 0.5
+    o = Odom()
+    for _ in range(100):
+        o = o.advance(Twist(v, 0.0, w), (math.pi / 2) / abs(w) / 100)
+    assert (o.x_m, o.y_m, o.yaw_rad) == pytest.approx((0.5, -0.5, -math.pi / 2), abs=1e-9)
+    # sideways from a robot facing +y: moves to -x
+    o = Odom(0.0, 0.0, math.pi / 2).advance(Twist(0.0, -0.1, 0.0), 2.0)
+    assert (o.x_m, o.y_m) == pytest.approx((0.2, 0.0), abs=1e-12)
+
+
+def test_robot_and_odometry_frames_are_inverse():
+    o = Odom(1.2, -0.4, 0.7)
+    p = o.to_odom(0.5, -0.3)
+    assert o.to_robot(*p) == pytest.approx((0.5, -0.3))
+
+
+def _feed(points, t0=0.0, dt=1 / 30, gate=0.25):
+    marks = ()
+    for i, p in enumerate(points):
+        if p is not None:
+            marks = lm.observe(marks, "right", [(p[0], p[1], math.nan)], t0 + i * dt, gate)
+    return marks
+
+
+def test_one_sighting_never_confirms():
+    marks = _feed([(1.0, -0.3)])
+    assert len(marks) == 1
+    assert lm.best(marks, "right", 4, 0.2, 0.05) is None
+
+
+def test_confirmation_needs_hits_time_and_agreement():
+    steady = _feed([(1.0, -0.3)] * 10)
+    assert lm.best(steady, "right", 4, 0.2, 0.05) is not None
+    assert lm.best(steady, "right", 11, 0.2, 0.05) is None  # too few
+    assert lm.best(steady, "right", 4, 0.5, 0.05) is None  # not long enough (10 frames = 0.3 s)
+    # sightings that scatter by 12 cm around one place do not agree
+    rng = np.random.default_rng(1)
+    scattered = _feed([(1.0 + rng.normal(0, 0.12), -0.3 + rng.normal(0, 0.12)) for _ in range(20)], gate=1.0)
+    assert lm.best(scattered, "right", 4, 0.2, 0.05) is None
+
+
+def test_jitter_and_dropouts_move_the_median_little():
+    rng = np.random.default_rng(7)
+    pts = [None if rng.random() < 0.3 else (2.0 + rng.normal(0, 0.02), 0.5 + rng.normal(0, 0.02))
+           for _ in range(60)]
+    marks = _feed(pts)
+    m = lm.best(marks, "right", 4, 0.2, 0.05)
+    assert m is not None
+    assert math.dist(m.position, (2.0, 0.5)) < 0.01
+
+
+def test_a_far_sighting_starts_its_own_landmark_and_a_used_one_stays_used():
+    marks = _feed([(1.0, 0.0)] * 5)
+    marks = lm.observe(marks, "right", [(3.0, 0.0, math.nan)], 1.0, 0.25)
+    assert len(marks) == 2
+    first = lm.best(marks, "right", 4, 0.0, 0.05)
+    marks = lm.mark_used(marks, first)
+    marks = lm.observe(marks, "right", [(1.01, 0.0, math.nan)], 1.1, 0.25)
+    assert len(marks) == 2 and marks[0].used and len(marks[0].points) == 6
+    assert lm.best(marks, "right", 4, 0.0, 0.05) is None  # the used one does not count again
