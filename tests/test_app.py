@@ -23,7 +23,7 @@ from selfdrive.control.signs import Mode
 from selfdrive.errors import LoopFault
 from selfdrive.io.base import ChassisBase, SourceBase
 from selfdrive.io.chassis import NullChassis
-from selfdrive.types import STOP, Frame, Twist
+from selfdrive.types import STOP, Detection, Frame, Twist
 
 YELLOW_BGR = (0, 180, 255)
 DT_S = 1 / 32  # a frame period that adds up exactly in binary: 16 frames are 0.5 s
@@ -343,3 +343,59 @@ def test_a_stepped_run_never_sees_a_gap_however_slow_the_machine():
     summary = run_loop(Frames(8), chassis, Driver(), clock=clock)
     assert summary.gaps == 0 and summary.final_mode == "lane"
     assert sum(not c.is_zero() for c in chassis.sent) == 8
+
+
+class CountingDetector:
+    """Says which frame it saw (a 'go' box as wide as the frame's index) and marks when it
+    started on each frame; ``fail_at`` raises there."""
+
+    def __init__(self, fail_at: int | None = None) -> None:
+        self.fail_at = fail_at
+        self.started: dict[int, threading.Event] = {}
+        self.threads: set[str] = set()
+        self.calls = 0
+
+    def detect(self, image):
+        i = self.calls
+        self.calls += 1
+        self.threads.add(threading.current_thread().name)
+        self.started.setdefault(i, threading.Event()).set()
+        if i == self.fail_at:
+            raise RuntimeError("the model is gone")
+        return (Detection("go", (0.0, 0.0, float(i + 1), 10.0), 0.9),)
+
+
+class WaitingDriver(Driver):
+    """Lane perception that waits (a while) for the detector to have started on its frame:
+    it sees that only when the detector works beside it."""
+
+    def __init__(self, det: CountingDetector) -> None:
+        super().__init__()
+        self.det, self.frames, self.saw_detector = det, 0, []
+
+    def perceive(self, bgr):
+        started = self.det.started.setdefault(self.frames, threading.Event())
+        self.saw_detector.append(started.wait(0.5 if self.frames < 2 else 0.0))
+        self.frames += 1
+        return super().perceive(bgr)
+
+
+@pytest.mark.parametrize("overlap", [False, True])
+def test_a_stepped_run_gives_every_frame_its_own_detections_whether_or_not_the_detector_overlaps(overlap):
+    det = CountingDetector()
+    driver = WaitingDriver(det)
+    records: list = []
+    run_loop(Frames(6), NullChassis(), driver, detector=det, sinks=[records.append], overlap_detector=overlap)
+    assert [r.detections[0].box_px[2] for r in records] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    # beside perception: the detector had started on the frame before perception of it was done
+    assert driver.saw_detector[:2] == ([True, True] if overlap else [False, False])
+    assert (threading.current_thread().name in det.threads) is not overlap
+    assert not any(t.name == "selfdrive-detector" for t in threading.enumerate())  # closed with the run
+
+
+def test_a_detector_failing_beside_perception_stops_the_robot_and_says_so():
+    chassis = Recorder()
+    with pytest.raises(LoopFault, match="The detector failed: the model is gone"):
+        run_loop(Frames(6), chassis, Driver(), detector=CountingDetector(fail_at=3), overlap_detector=True)
+    assert chassis.sent[-1] == STOP
+    assert sum(not c.is_zero() for c in chassis.sent) == 3  # frames 0-2 drove, frame 3 did not

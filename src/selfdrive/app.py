@@ -11,9 +11,9 @@ detector:
   the wall clock.
 - :class:`LatestFrameFeed` reads a live source (a camera, a ROS topic) in its own thread and
   keeps only the newest frame: the loop never works through a backlog.
-- :class:`InlineDetection` runs the detector on every frame in the loop's thread
-  (deterministic); :class:`DetectorWorker` runs it in its own thread on the newest frame, so
-  lane control keeps the camera's rate.
+- :class:`InlineDetection` runs the detector on every frame (deterministic), in the loop's
+  thread or beside lane perception of the same frame; :class:`DetectorWorker` runs it in its
+  own thread on the newest frame, so lane control keeps the camera's rate.
 
 In real time the loop also guards the robot: a camera gap (no frame for ``run.watchdog_s``)
 gets a zero command and a held stop, the run goes on, and driving resumes only after
@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import queue
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -171,17 +172,23 @@ class Pipeline:
     def step(
         self,
         frame: Frame,
-        detections: tuple[Detection, ...] | None,
+        detections: tuple[Detection, ...] | None | Callable[[], tuple[Detection, ...] | None],
         t0_s: float,
         clock: Callable[[], float],
         extra: dict | None = None,
     ) -> StepRecord:
-        """Perceive ``frame``, step the core, and return the record (latency from ``t0_s``)."""
+        """Perceive ``frame``, step the core, and return the record (latency from ``t0_s``).
+
+        ``detections`` may be a callable that gives them: it is called once lane perception is
+        done (a detector working beside perception is waited for only then).
+        """
         if self.state is None:
             self.state = self.driver.initial_state(frame.t_s)
             self.first_t_s = frame.t_s
         self.last_t_s = frame.t_s
         lane = self.driver.perceive(frame.image)
+        if callable(detections):
+            detections = detections()
         state, cmd, dbg = self.driver.step(self.state, lane, detections, frame.t_s)
         self.transitions.extend(dbg.transitions)
         extra = dict(extra) if extra else {}
@@ -575,29 +582,75 @@ class LatestFrameFeed(threading.Thread):
 
 
 class InlineDetection:
-    """Runs the detector on every frame in the loop's thread: the same frames give the same
-    detections, so replay and the simulator stay deterministic."""
+    """Runs the detector on every frame: the same frames give the same detections, so replay
+    and the simulator stay deterministic.
 
-    def __init__(self, detector: Detector) -> None:
+    The loop calls :meth:`begin` with a frame's image before lane perception and
+    :meth:`finish` after it, for that frame's detections. Without ``overlap`` the detector runs
+    in :meth:`finish`, in the loop's thread. With ``overlap`` it runs in a thread of its own
+    from :meth:`begin` on, beside lane perception of the same frame, and :meth:`finish` waits
+    for it: the same detections, a frame sooner by the time perception takes, for a detector
+    that lets go of the GIL while it works (onnxruntime does; the simulator's oracle does not,
+    so it gains nothing there).
+    """
+
+    def __init__(self, detector: Detector, overlap: bool = False) -> None:
         self.detector = detector
+        self.overlap = overlap
         self.error: BaseException | None = None
+        self._image: np.ndarray | None = None
+        self._inbox: queue.SimpleQueue[np.ndarray | None] = queue.SimpleQueue()
+        self._outbox: queue.SimpleQueue[tuple[bool, object]] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
 
     def start(self) -> None:
-        pass
+        if self.overlap and self._thread is None:
+            self._thread = threading.Thread(target=self._work, name="selfdrive-detector", daemon=True)
+            self._thread.start()
 
-    def detect(self, image: np.ndarray) -> tuple[Detection, ...] | None:
-        """The detector's result for ``image``; None when it has none for this frame (a
-        recording's detector where the detector did not run)."""
+    def _work(self) -> None:
+        while (image := self._inbox.get()) is not None:
+            try:
+                self._outbox.put((True, self.detector.detect(image)))
+            except BaseException as err:  # noqa: BLE001 - handed to the loop by finish()
+                self._outbox.put((False, err))
+
+    def begin(self, image: np.ndarray) -> None:
+        """Start on ``image`` (the frame perception is about to see)."""
+        if self._thread is not None:
+            self._inbox.put(image)
+        else:
+            self._image = image
+
+    def finish(self) -> tuple[Detection, ...] | None:
+        """The detections of the image given to :meth:`begin`; None when the detector has none
+        for this frame (a recording's detector where the detector did not run)."""
         try:
-            dets = self.detector.detect(image)
-            return None if dets is None else tuple(dets)
+            if self._thread is not None:
+                ok, value = self._outbox.get()
+                if not ok:
+                    raise value  # type: ignore[misc]
+                dets = value
+            else:
+                image, self._image = self._image, None
+                dets = self.detector.detect(image)  # type: ignore[arg-type]
+            return None if dets is None else tuple(dets)  # type: ignore[arg-type]
         except SelfdriveError:
             raise
         except Exception as err:
             raise LoopFault(f"The detector failed: {err}") from err
 
+    def detect(self, image: np.ndarray) -> tuple[Detection, ...] | None:
+        """:meth:`begin` and :meth:`finish` in one."""
+        self.begin(image)
+        return self.finish()
+
     def close(self) -> None:
-        pass
+        if self._thread is not None:
+            self._inbox.put(None)
+            if self._thread is not threading.current_thread():
+                self._thread.join(JOIN_S)  # a detection in flight finishes before the detector closes
+            self._thread = None
 
 
 class DetectorWorker(threading.Thread):
@@ -639,6 +692,16 @@ class DetectorWorker(threading.Thread):
         self.submit(image)
         return self.result()
 
+    def begin(self, image: np.ndarray) -> None:
+        """Hand ``image`` over (the run loop's side of :class:`InlineDetection`'s protocol)."""
+        if self.error is not None:
+            self.detect(image)  # raises the worker's error
+        self.submit(image)
+
+    def finish(self) -> tuple[Detection, ...] | None:
+        """The newest result not handed out yet: the loop never waits for the detector."""
+        return self.result()
+
     def run(self) -> None:
         last = -math.inf
         try:
@@ -678,6 +741,12 @@ class _NoDetection:
         pass
 
     def detect(self, image: np.ndarray) -> None:
+        return None
+
+    def begin(self, image: np.ndarray) -> None:
+        pass
+
+    def finish(self) -> None:
         return None
 
     def close(self) -> None:
@@ -881,10 +950,10 @@ def run(
                 break
             line, confirming_s = gaps.on_frame(item, extra(frame) if extra is not None else {})
             try:
-                dets = det.detect(frame.image)
+                det.begin(frame.image)  # an overlapping detector works beside lane perception
                 if controls is not None:
                     controls(pipe, frame.t_s)
-                rec = pipe.step(frame, dets, item.wall_s, clock, line)
+                rec = pipe.step(frame, det.finish, item.wall_s, clock, line)
             except SelfdriveError:
                 raise
             except Exception as err:
@@ -936,15 +1005,19 @@ def run_loop(
     controls: Callable[[Pipeline, float], None] | None = None,
     stop: threading.Event | None = None,
     pace: bool = False,
+    overlap_detector: bool = False,
     clock: Callable[[], float] = time.perf_counter,
     sleep: Callable[[float], None] = time.sleep,
 ) -> RunSummary:
-    """:func:`run` stepped: every frame of ``source`` in order, the detector inline, the run's
-    clock the frames' own (replay, the simulator). Deterministic: the same frames give the same
-    commands on any machine. ``pace`` holds each frame until its time on the wall clock (for a
-    person watching); ``duration_s`` counts the frames' time."""
+    """:func:`run` stepped: every frame of ``source`` in order, the detector on every frame, the
+    run's clock the frames' own (replay, the simulator). Deterministic: the same frames give the
+    same commands on any machine. ``pace`` holds each frame until its time on the wall clock (for
+    a person watching); ``duration_s`` counts the frames' time. ``overlap_detector`` runs the
+    detector in its own thread beside lane perception of the same frame (the same results,
+    sooner for a detector that releases the GIL: see :class:`InlineDetection`)."""
     feed = SequentialFeed(source, pace=pace, clock=clock, sleep=sleep)
-    return run(feed, chassis, driver, detection=InlineDetection(detector) if detector is not None else None,
+    detection = InlineDetection(detector, overlap=overlap_detector) if detector is not None else None
+    return run(feed, chassis, driver, detection=detection,
                sinks=sinks, max_frames=max_frames, duration_s=duration_s, expect_size=expect_size,
                stop=stop, controls=controls, extra=extra, clock=clock)
 

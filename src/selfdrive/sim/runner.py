@@ -459,7 +459,10 @@ def run_scenario(
     if session_hook is not None:
         all_sinks.extend(session_hook(session))
     wall0 = time.perf_counter()
-    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace)
+    # a model (onnxruntime lets go of the GIL) runs beside lane perception; the oracle is
+    # Python and quick, and a thread would only add the hand-off
+    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace,
+                       overlap_detector=not isinstance(det, SimOracle))
     wall = time.perf_counter() - wall0
     metrics, park, failures = score(session, scenario, summary.transitions)
     sim_t = session.samples[-1].t_s if session.samples else 0.0
