@@ -224,6 +224,11 @@ class Renderer:
             self._levels.append(cv2.pyrDown(self._levels[-1]))
         self._tex = texture_matrix(world, self.px_per_m)
         self._bands, self._ground_row0 = self._plan_bands()
+        # the rows a frame copies from the background: those above the bands, when the bands
+        # cover every row below them (warpPerspective writes every pixel of its band)
+        covered = [r for b in self._bands for r in range(b.row0, b.row1)]
+        self._sky_rows = self._ground_row0 if covered == list(range(self._ground_row0, cam.height_px)) \
+            else cam.height_px
         # per band: texture pixels of its pyramid level, and its first row as row 0
         self._band_maps = [
             (band, np.diag([0.5 ** band.level, 0.5 ** band.level, 1.0]),
@@ -293,7 +298,8 @@ class Renderer:
                rng: np.random.Generator | None = None) -> np.ndarray:
         """The BGR uint8 image seen from robot ``pose`` at time ``t_s`` (lights change)."""
         cam = self.camera
-        out = self._background.copy()
+        out = np.empty_like(self._background)
+        out[:self._sky_rows] = self._background[:self._sky_rows]  # the bands draw the rest
         ext = cam.extrinsics(pose)
         h_img = cam.ground_homography(pose, ext)
         img_to_tex = self._tex @ np.linalg.inv(h_img)
@@ -447,8 +453,11 @@ def clip_polygon_near(pts_cam: np.ndarray, near_m: float = NEAR_M,
     """Clip a camera-frame polygon (Nx3) to depth >= near (and <= far if given)."""
     poly = np.asarray(pts_cam, float)
     planes = [(1.0, near_m)] + ([(-1.0, -far_m)] if far_m is not None else [])
-    if all(bool(np.all(sign * poly[:, 2] - limit >= 0)) for sign, limit in planes):
+    inside = [sign * poly[:, 2] - limit >= 0 for sign, limit in planes]
+    if all(bool(np.all(ins)) for ins in inside):
         return poly.copy()  # wholly inside: what the loop below would rebuild vertex by vertex
+    if any(not bool(np.any(ins)) for ins in inside):
+        return np.zeros((0, 3))  # wholly outside one plane: the loop below would keep no vertex
     for sign, limit in planes:
         if len(poly) == 0:
             break
