@@ -254,7 +254,7 @@ class Renderer:
         # every upright's quad corners in one array: a frame finds the uprights behind the
         # camera with one product (n uprights x quads x 4 corners x xyz)
         self._upright_corners = np.array([[quad for quad, _ in quads] for _, _, quads in self._uprights],
-                                         float).reshape(len(self._uprights), -1, 4, 3)
+                                         float).reshape(len(self._uprights), 2, 4, 3)
 
     @property
     def ground_texture(self) -> np.ndarray:
