@@ -40,6 +40,9 @@ WALL_BOTTOM_BGR = (150, 150, 146)
 NEAR_M = 0.03                     # near clipping plane (camera depth)
 POLE_WIDTH_M = 0.012
 FAR_GROUND_M = 12.0               # the ground beyond this distance is drawn as floor colour
+#: Depths within this of the near plane are left to the exact per-quad test (rounding of the
+#: batched product cannot move a corner across the plane by more than a few ulps).
+_CULL_MARGIN_M = 1e-6
 
 #: Zebra stripe layout across the lane: (centre lateral offsets m, stripe width m).
 ZEBRA_OFFSETS_M = (-0.15, -0.075, 0.0, 0.075, 0.15)
@@ -221,6 +224,11 @@ class Renderer:
             self._levels.append(cv2.pyrDown(self._levels[-1]))
         self._tex = texture_matrix(world, self.px_per_m)
         self._bands, self._ground_row0 = self._plan_bands()
+        # the rows a frame copies from the background: those above the bands, when the bands
+        # cover every row below them (warpPerspective writes every pixel of its band)
+        covered = [r for b in self._bands for r in range(b.row0, b.row1)]
+        self._sky_rows = self._ground_row0 if covered == list(range(self._ground_row0, cam.height_px)) \
+            else cam.height_px
         # per band: texture pixels of its pyramid level, and its first row as row 0
         self._band_maps = [
             (band, np.diag([0.5 ** band.level, 0.5 ** band.level, 1.0]),
@@ -243,6 +251,10 @@ class Renderer:
             if isinstance(obj, (Sign, TrafficLight))
             for base in (world.upright_pose(obj),)
         ]
+        # every upright's quad corners in one array: a frame finds the uprights behind the
+        # camera with one product (n uprights x quads x 4 corners x xyz)
+        self._upright_corners = np.array([[quad for quad, _ in quads] for _, _, quads in self._uprights],
+                                         float).reshape(len(self._uprights), 2, 4, 3)
 
     @property
     def ground_texture(self) -> np.ndarray:
@@ -286,7 +298,8 @@ class Renderer:
                rng: np.random.Generator | None = None) -> np.ndarray:
         """The BGR uint8 image seen from robot ``pose`` at time ``t_s`` (lights change)."""
         cam = self.camera
-        out = self._background.copy()
+        out = np.empty_like(self._background)
+        out[:self._sky_rows] = self._background[:self._sky_rows]  # the bands draw the rest
         ext = cam.extrinsics(pose)
         h_img = cam.ground_homography(pose, ext)
         img_to_tex = self._tex @ np.linalg.inv(h_img)
@@ -327,8 +340,15 @@ class Renderer:
         cam = self.camera
         ext = ext if ext is not None else cam.extrinsics(pose)
         c = ext[1]
+        if not self._uprights:
+            return
+        # an upright each of whose quads has a corner clearly behind the near plane draws
+        # nothing (a quad with any corner nearer than NEAR_M is skipped below): left out before
+        # its quads are projected one by one; the margin keeps the decision the exact one's
+        depth = (self._upright_corners - c) @ ext[0][2]
+        drawn = ~np.all(np.any(depth < NEAR_M - _CULL_MARGIN_M, axis=2), axis=1)
         items = [(math.hypot(base.x_m - c[0], base.y_m - c[1]), obj, base, quads)
-                 for obj, base, quads in self._uprights]
+                 for (obj, base, quads), keep in zip(self._uprights, drawn.tolist()) if keep]
         items.sort(key=lambda it: -it[0])
         for _, obj, base, quads in items:
             for quad, kind in quads:
@@ -433,8 +453,11 @@ def clip_polygon_near(pts_cam: np.ndarray, near_m: float = NEAR_M,
     """Clip a camera-frame polygon (Nx3) to depth >= near (and <= far if given)."""
     poly = np.asarray(pts_cam, float)
     planes = [(1.0, near_m)] + ([(-1.0, -far_m)] if far_m is not None else [])
-    if all(bool(np.all(sign * poly[:, 2] - limit >= 0)) for sign, limit in planes):
+    inside = [sign * poly[:, 2] - limit >= 0 for sign, limit in planes]
+    if all(bool(np.all(ins)) for ins in inside):
         return poly.copy()  # wholly inside: what the loop below would rebuild vertex by vertex
+    if any(not bool(np.any(ins)) for ins in inside):
+        return np.zeros((0, 3))  # wholly outside one plane: the loop below would keep no vertex
     for sign, limit in planes:
         if len(poly) == 0:
             break
