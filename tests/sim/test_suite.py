@@ -173,6 +173,10 @@ def test_a_crashing_ray_task_is_one_failed_run():
         (["--generate", "2", "--min-success", "1.5"], "--min-success must lie in"),
         ([], "Give scenario files or folders, or --generate N"),
         (["no-such-file.yaml"], "is neither a file, a folder of scenarios nor a built-in name"),
+        (["--generate", "2", "--oracle-noise", "5,0.3"], "--oracle-noise wants JITTER_PX,DROPOUT_P,FP_RATE"),
+        (["--generate", "2", "--oracle-noise", "5,1.3,0.02"], "--oracle-noise wants"),
+        (["--generate", "2", "--oracle-noise", "a,b,c"], "--oracle-noise wants"),
+        (["--generate", "2", "--detector", "onnx", "--oracle-noise", "5,0.3,0.02"], "applies to the oracle"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
@@ -203,3 +207,14 @@ def test_without_ray_installed_ray_says_how_to_install_it(tmp_path, monkeypatch)
     code, _, stderr = run_cli("--generate", "1", "--ray", "--out", str(tmp_path / "o"))
     assert code == 2
     assert stderr.strip() == "Error: " + S.RAY_MISSING
+
+
+def test_oracle_noise_goes_into_every_run_and_its_world_file(tmp_path):
+    tasks = S.generated_tasks(2, "mission", 5, None, "oracle", None, tmp_path)
+    noisy = S.with_oracle_noise(tasks, S.parse_oracle_noise("5, 0.3, 0.02"), tmp_path)
+    want = {"box_jitter_px": 5.0, "dropout_p": 0.3, "false_positive_rate": 0.02}
+    for t in noisy:
+        assert {k: t.scenario["oracle"][k] for k in want} == want
+        sc = load_scenario(str(tmp_path / t.world_file.split("/")[-1]))
+        assert (sc.oracle.box_jitter_px, sc.oracle.dropout_p, sc.oracle.false_positive_rate) == (5.0, 0.3, 0.02)
+    assert "oracle" not in tasks[0].scenario or tasks[0].scenario["oracle"] != noisy[0].scenario["oracle"]

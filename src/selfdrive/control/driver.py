@@ -341,8 +341,11 @@ class Driver:
         ss = seen.update_marks(ss, cfg, spotted, lane, t_s)
         if lane.found:
             state = dataclasses.replace(state, last_line_t_s=t_s)
-        red_on = state.red.active(t_s, sc.light_confirm_s, sc.light_clear_s)
-        green_on = state.green.active(t_s, sc.light_confirm_s, sc.light_clear_s)
+        # a light is a cue like the others: seen over ``cue_confirm_s`` before it counts, so a
+        # single false box never stops the robot (or starts it)
+        light_s = max(sc.light_confirm_s, sc.cue_confirm_s)
+        red_on = state.red.active(t_s, light_s, sc.light_clear_s)
+        green_on = state.green.active(t_s, light_s, sc.light_clear_s)
         road = lane.road
         width_m = road.width_m if road is not None else cfg.lane.width_m
 
@@ -400,7 +403,8 @@ class Driver:
             cooled = state.right_done_s is None or t_s - state.right_done_s > sc.right_cooldown_s
             if state.mode in (Mode.LANE, Mode.SLOW) and ss.armed_sign is None and cooled:
                 rs = seen.confirmed(ss, cfg, "right")
-                if rs is not None:
+                rx, ry = odom.to_robot(*rs.position) if rs is not None else (0.0, 0.0)
+                if rs is not None and rx > 0.0 and ry < 0.0:  # a sign ahead on the right
                     ss = dataclasses.replace(ss, armed_sign=rs.position, armed_at_m=ss.odometer_m,
                                              marks=landmarks.mark_used(ss.marks, rs))
                     note(Cause.RIGHT_ARMED, f"right sign {seen.ahead_m(odom, rs.position):.2f} m ahead: turn armed")
@@ -439,7 +443,9 @@ class Driver:
             line_back = state.line_back.update(True, t_s, math.inf) if aligned else Debounce()
             state = dataclasses.replace(state, line_back=line_back)
             if line_back.active(t_s, sc.right_end_s, math.inf):
-                ss = dataclasses.replace(ss, turn=None)
+                # the sign turned for may be seen again from the new road: it is spent
+                ss = dataclasses.replace(ss, turn=None, marks=tuple(
+                    dataclasses.replace(m, used=True) if m.kind == "right" else m for m in ss.marks))
                 state = dataclasses.replace(state, right_done_s=t_s)
                 go(Mode.LANE, f"aligned with the new lane after {math.degrees(turned):.0f} deg",
                    Cause.RIGHT_TURN_DONE)

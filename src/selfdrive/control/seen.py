@@ -52,6 +52,8 @@ SIGN_BEFORE_CORNER_SLACK_M = 0.1
 #: A park sign belongs to this lane when it stands on its right, up to this far out from the
 #: edge line (signs stand beside the road, not on it).
 SIGN_BESIDE_M = 0.5
+#: Confirmed landmarks are remembered while the robot is within this distance of them.
+KEEP_NEAR_M = 3.0
 #: A slot seen this close to where the park sign places it is that sign's slot.
 SLOT_NEAR_ESTIMATE_M = 0.3
 #: Braking to a point: the speed is this gain times the distance left (1/s), at least
@@ -155,8 +157,10 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
     def keep(m: Landmark) -> bool:
         if t_s - m.last_t_s <= sc.cue_forget_s:
             return True
-        # confirmed ones are kept while they lie ahead or just behind
-        return m.confirmed(sc.cue_hits, sc.cue_confirm_s, sc.cue_spread_m) and ahead_m(odom, m.position) > -1.0
+        # confirmed ones are kept while the robot is near them (a used sign seen again from
+        # the new road must not start another turn)
+        return (m.confirmed(sc.cue_hits, sc.cue_confirm_s, sc.cue_spread_m)
+                and math.dist((odom.x_m, odom.y_m), m.position) <= KEEP_NEAR_M)
 
     return dataclasses.replace(st, marks=tuple(m for m in marks if keep(m)))
 

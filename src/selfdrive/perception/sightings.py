@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -31,6 +32,10 @@ from selfdrive.types import Detection
 SIGN_CLASSES = ("right", "park", "go")
 #: A box edge within this many pixels of the image's border is taken as cut by it.
 EDGE_MARGIN_PX = 2.0
+#: A sign is placed only where one image row of its box's bottom spans at most this much
+#: ground ahead (with the default camera about 1.5 m): farther, a few pixels of box jitter
+#: move it by decimetres.
+MAX_M_PER_ROW = 0.02
 #: A crosswalk's far edge counts only this far below the horizon (pixels): nearer the
 #: horizon a pixel spans centimetres of ground, and the box's top is cut by the detector's range.
 FAR_EDGE_BELOW_HORIZON_PX = 40.0
@@ -60,6 +65,19 @@ def _ground(cam: CameraConfig, width_px: int, height_px: int, height_m: float,
     return float(x[0]), float(y[0])
 
 
+@lru_cache(maxsize=16)
+def _near_rows(cam: CameraConfig, width_px: int, height_px: int, height_m: float) -> float:
+    """The highest image row at which one row of a box's bottom edge at ``height_m`` spans at
+    most ``MAX_M_PER_ROW`` of ground ahead (rows above it are too far to place a sign by)."""
+    lifted = cam if height_m == 0.0 else dataclasses.replace(cam, height_m=max(1e-3, cam.height_m - height_m))
+    model = camera_model(lifted, width_px, height_px)
+    v = np.arange(0.0, float(height_px))
+    x, _, ok = model.pixels_to_ground(np.full_like(v, width_px / 2.0), v)
+    step = np.abs(np.diff(np.where(ok, x, np.nan)))
+    good = np.flatnonzero(step <= MAX_M_PER_ROW)
+    return float(v[good[0]]) if len(good) else float(height_px)
+
+
 def sightings(
     dets: tuple[Detection, ...], signs: SignsConfig, cam: CameraConfig, width_px: int, height_px: int
 ) -> tuple[Sighting, ...]:
@@ -73,6 +91,8 @@ def sightings(
         if y2 >= bottom:
             continue
         u = (x1 + x2) / 2.0
+        if d.class_name in SIGN_CLASSES and y2 < _near_rows(cam, width_px, height_px, signs.face_bottom_m):
+            continue  # too far: a pixel of the box's bottom spans too much ground
         if d.class_name in SIGN_CLASSES:
             # a box cut by the image's side lost part of its width: the face is taken as wide
             # as it is high (square and round signs), from the edge that is still its own

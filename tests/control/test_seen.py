@@ -1,0 +1,120 @@
+"""The seen reactions step by step: what a single box, a red past the line and bad config do."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from selfdrive.config import Config, config_from_dict
+from selfdrive.control.driver import Driver
+from selfdrive.control.seen import SeenState, brake_speed
+from selfdrive.control.signs import Cause, Mode
+from selfdrive.errors import ConfigError
+from selfdrive.sim.oracle import OracleDetector
+from selfdrive.sim.render import Renderer
+from selfdrive.sim.world import World
+from selfdrive.types import Detection
+
+WORLD = World.from_spec({"lane_width_m": 0.4, "line_width_m": 0.028, "route": [{"straight": 4.0}],
+                         "objects": [{"type": "sign", "class_name": "right", "s_m": 1.4, "offset_m": -0.3}]})
+FRAME = Renderer(WORLD).render(WORLD.route.pose_at(0.5), 0.0)
+DT = 1 / 30
+
+
+def test_the_geometric_law_reacts_on_the_ground_and_the_original_as_the_jetauto():
+    assert Driver(Config()).reactions == "seen"
+    assert Driver(config_from_dict({"steering": {"law": "original"}})).reactions == "original"
+    assert Driver(config_from_dict({"signs": {"reactions": "original"}})).reactions == "original"
+
+
+def drive(driver, frames, state=None):
+    """Step the driver over (detections) frames on one lane view; the steps' debug records."""
+    lane = driver.perceive(FRAME)
+    state = state if state is not None else driver.initial_state(0.0)
+    out = []
+    for i, dets in enumerate(frames):
+        state, cmd, dbg = driver.step(state, lane, dets, 0.1 + i * DT)
+        out.append((state, cmd, dbg))
+    return out
+
+
+def test_one_false_right_box_never_arms_a_turn_but_a_steady_sign_does():
+    driver = Driver(Config())
+    fake = (Detection("right", (300, 150, 330, 180), 0.95),)
+    steps = drive(driver, [fake] + [()] * 60)
+    assert not [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]
+    # the real sign, seen by the oracle from the same place frame after frame, arms it
+    real = OracleDetector(WORLD).detect(WORLD.route.pose_at(0.5), 0.0)
+    assert any(d.class_name == "right" for d in real)
+    steps = drive(driver, [real] * 12)
+    armed = [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]
+    assert len(armed) == 1
+    assert any("events" in d.as_dict() for _, _, d in steps)
+
+
+def red_box():
+    return (Detection("red", (500, 100, 520, 140), 0.95),)
+
+
+def in_slow(driver, line_ahead_m: float):
+    st = driver.initial_state(0.0)
+    ss = dataclasses.replace(SeenState(), line=(line_ahead_m, 0.0), far_m=0.3)
+    return dataclasses.replace(st, mode=Mode.SLOW, seen=ss)
+
+
+def test_a_red_seen_once_past_the_stop_line_is_not_obeyed():
+    driver = Driver(Config())
+    steps = drive(driver, [red_box()] * 20, in_slow(driver, -0.05))
+    assert all(s.mode is Mode.SLOW for s, _, _ in steps)
+    ignored = [e for _, _, d in steps for e in d.events if e.cause is Cause.RED_IGNORED]
+    assert len(ignored) == 1 and "past the stop line" in ignored[0].reason
+    assert all(cmd.vx_mps > 0.0 for _, cmd, _ in steps)
+
+
+def test_a_red_before_the_line_brakes_to_a_halt_the_gap_before_it():
+    driver = Driver(Config())
+    gap = driver.cfg.signs.stop_gap_m
+    steps = drive(driver, [red_box()] * 400, in_slow(driver, 0.5))
+    assert steps[-1][0].mode is Mode.RED_STOP
+    odom = steps[-1][0].seen.odom
+    assert odom.x_m == pytest.approx(0.5 - gap, abs=0.005)
+    assert steps[-1][1].vx_mps == 0.0
+    # it slowed down smoothly: never faster than the slow speed, never backwards
+    speeds = [cmd.vx_mps for _, cmd, _ in steps]
+    assert max(speeds) <= driver.cfg.steering.slow_speed_mps + 1e-9 and min(speeds) >= 0.0
+
+
+def test_a_single_red_box_does_not_stop_the_robot():
+    driver = Driver(Config())
+    steps = drive(driver, [red_box()] + [()] * 20, in_slow(driver, 0.5))
+    assert all(s.mode is Mode.SLOW for s, _, _ in steps)
+
+
+def test_braking_speed():
+    assert brake_speed(0.0, 0.1) == 0.0
+    assert brake_speed(1.0, 0.1) == 0.1
+    assert 0.0 < brake_speed(0.02, 0.1) < 0.1
+
+
+@pytest.mark.parametrize("key, value", [
+    ("stop_gap_m", -0.1), ("slow_distance_m", -1.0), ("cue_hits", 0), ("cue_spread_m", 0.0),
+    ("right_arm_timeout_m", 0.0), ("face_bottom_m", 3.0), ("crosswalk_clear_m", -0.2),
+])
+def test_out_of_range_values_are_refused_naming_the_key(key, value):
+    with pytest.raises(ConfigError, match=f"signs.{key}"):
+        config_from_dict({"signs": {key: value}})
+
+
+def test_an_unknown_reactions_value_is_refused():
+    with pytest.raises(ConfigError, match="reactions"):
+        config_from_dict({"signs": {"reactions": "psychic"}})
+
+
+def test_odometry_follows_the_commands():
+    driver = Driver(Config())
+    steps = drive(driver, [()] * 31)
+    odom = steps[-1][0].seen.odom
+    # one second at cruise speed, nearly straight
+    assert math.hypot(odom.x_m, odom.y_m) == pytest.approx(driver.cfg.steering.cruise_speed_mps * 1.0, rel=0.05)
