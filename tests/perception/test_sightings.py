@@ -35,7 +35,14 @@ WORLD = World.from_spec({
 })
 
 
-@pytest.mark.parametrize("s_m", [0.6, 0.9, 1.2, 1.5, 1.8])
+def test_a_sign_too_far_to_place_precisely_gives_nothing():
+    # 1.9 m ahead one image row of the box's bottom spans more than 2 cm of ground
+    dets = OracleDetector(WORLD).detect(WORLD.route.pose_at(0.6), 0.0)
+    assert any(d.class_name == "right" for d in dets)
+    assert not [s for s in sightings(dets, SignsConfig(), CAM, 640, 480) if s.kind == "right"]
+
+
+@pytest.mark.parametrize("s_m", [1.2, 1.4, 1.6, 1.8, 2.0])
 @pytest.mark.parametrize("offset_m, yaw_deg", [(0.0, 0.0), (0.03, -5.0), (-0.03, 5.0)])
 def test_a_sign_is_placed_where_it_stands(s_m, offset_m, yaw_deg):
     sign = WORLD.objects_of(Sign)[0]

@@ -22,6 +22,8 @@ from selfdrive.types import Twist
 
 #: At most this many sightings are kept per landmark (the newest).
 MAX_SIGHTINGS = 24
+#: A landmark's value is known when its sightings' values agree within this fraction.
+VALUE_AGREE = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,8 +84,18 @@ class Landmark:
 
     @property
     def value(self) -> float:
+        """The median of the sightings' values (NaN when none has one)."""
         vals = [p[2] for p in self.points if not math.isnan(p[2])]
         return _median(vals) if vals else math.nan
+
+    def agreed_value(self, within: float = VALUE_AGREE) -> float:
+        """The median value where at least three sightings have one and they agree within
+        ``within`` of it (median absolute deviation); NaN otherwise (not known)."""
+        vals = [p[2] for p in self.points if not math.isnan(p[2])]
+        if len(vals) < 3:
+            return math.nan
+        med = _median(vals)
+        return med if _median([abs(v - med) for v in vals]) <= within * abs(med) else math.nan
 
     @property
     def spread_m(self) -> float:

@@ -46,9 +46,10 @@ STOP_LINE_BEFORE_M = 0.3
 STOP_LINE_AFTER_M = 0.05
 #: Crossings farther ahead than this are not used (a pixel there spans centimetres).
 CROSSING_RANGE_M = 1.2
-#: A corner counts for an armed turn only if it lies beyond the sign, give or take this much
-#: (where the sign stands is known to a few centimetres).
-SIGN_BEFORE_CORNER_SLACK_M = 0.1
+#: A corner counts for an armed turn only if it lies at least this far beyond the sign (a
+#: sign's face is about 0.1 m wide; its white rim beside the edge line can look like the line
+#: falling away).
+SIGN_CLEAR_M = 0.15
 #: A park sign belongs to this lane when it stands on its right, up to this far out from the
 #: edge line (signs stand beside the road, not on it).
 SIGN_BESIDE_M = 0.5
@@ -68,7 +69,7 @@ PARK_START_M = 0.1
 SETTLE_S = 0.3
 #: Once turned ``right_min_turn_deg``, the robot follows the lane it sees if that lane is
 #: within this angle of its heading (the road it turns onto, not the one it leaves).
-TURN_FOLLOW_MAX_HEADING_DEG = 35.0
+TURN_FOLLOW_MAX_HEADING_DEG = 20.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,9 +144,10 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
             marks = lm.observe(marks, "crossing", [(x, y, math.nan)], t_s, sc.cue_gate_m)
         if st.armed_sign is not None and st.turn is None:
             corner = right_corner(road)
-            # the opening the sign announces lies beyond it (a bend before the sign is not it)
+            # the opening the sign announces lies beyond it: a bend before the sign is not it,
+            # nor is the sign's own white rim where it stands beside the edge line
             sign_x = odom.to_robot(*st.armed_sign)[0]
-            if corner is not None and corner.x_m >= sign_x - SIGN_BEFORE_CORNER_SLACK_M:
+            if corner is not None and corner.x_m >= sign_x + SIGN_CLEAR_M:
                 x, y = odom.to_odom(corner.x_m, 0.0)
                 marks = lm.observe(marks, "corner", [(x, y, corner.inner_radius_m)], t_s, sc.cue_gate_m)
 
@@ -201,8 +203,9 @@ def brake_speed(distance_m: float, top_mps: float) -> float:
 
 def turn_radius(corner: Landmark, lane_width_m: float, cfg: Config) -> float:
     """The lane centre's radius through the corner: the right line's inner radius plus half
-    the lane, or (where the right line just ends) the configured radius or the lane width."""
-    r = corner.value
+    the lane, or (where the right line just ends, or its radius was not measured the same way
+    in at least three frames) the configured radius or the lane width."""
+    r = corner.agreed_value()
     if not math.isnan(r):
         return r + lane_width_m / 2.0
     return cfg.signs.right_turn_radius_m or lane_width_m
