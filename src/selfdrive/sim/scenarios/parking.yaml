@@ -1,6 +1,7 @@
 name: parking
 description: >
-  Pass the park sign, then drive 0.25 m on and strafe 0.25 m right into the slot; stay there.
+  The park sign places the slot, the painted slot is seen on the way: stop beside its centre
+  and move in sideways; stay there.
 world: full-mission
 start: {s_m: 4.9}
 end: {parked_hold_s: 1.0}
