@@ -152,7 +152,9 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
                 marks = lm.observe(marks, "corner", [(x, y, corner.inner_radius_m)], t_s, sc.cue_gate_m)
 
     slot = lane.slot
-    if slot is not None:
+    # only a slot seen with both its short sides is placed along the road by what was seen
+    # (with one, its centre leans on the nominal length)
+    if slot is not None and slot.length_measured:
         x, y = odom.to_odom(slot.x_m, slot.y_m)
         marks = lm.observe(marks, "slot", [(x, y, odom.yaw_rad + slot.yaw_rad)], t_s, sc.cue_gate_m)
 
