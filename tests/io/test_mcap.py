@@ -170,8 +170,8 @@ def test_a_sim_run_recorded_to_mcap_has_the_ground_truth_pose_and_the_mode_chang
                       for a, b in zip(poses, poses[1:]))
     assert travelled_m == pytest.approx(report["metrics"]["distance_m"], rel=0.05)
     assert (start.x, start.y) != (poses[-1].pose.position.x, poses[-1].pose.position.y)
-    transitions = [{"t_s": round(t.t_s, 4), "from": t.from_mode, "to": t.to_mode, "reason": t.reason}
-                   for _, m in got[S.TOPIC_MODE] for t in m.transitions]
+    transitions = [{"t_s": round(t.t_s, 4), "from": t.from_mode, "to": t.to_mode, "cause": t.cause,
+                    "reason": t.reason} for _, m in got[S.TOPIC_MODE] for t in m.transitions]
     assert transitions == report["transitions"] and transitions  # lane -> slow -> lane
     with rec.open("rb") as fh:
         meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}

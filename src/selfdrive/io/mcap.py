@@ -240,7 +240,8 @@ class McapRecorder:
         out.append((S.TOPIC_MODE, T[S.MODE](
             header=header, mode=rec.state.mode.value, reason=rec.debug.reason,
             transitions=[T["selfdrive_msgs/msg/ModeTransition"](
-                t_s=float(tr.t_s), from_mode=tr.from_mode.value, to_mode=tr.to_mode.value, reason=tr.reason)
+                t_s=float(tr.t_s), from_mode=tr.from_mode.value, to_mode=tr.to_mode.value, cause=tr.cause.value,
+                reason=tr.reason)
                 for tr in rec.debug.transitions],
         )))
         out.append((S.TOPIC_LANE, self._lane_msg(rec.lane, header)))

@@ -103,8 +103,9 @@ EXTRA_MSGDEFS: dict[str, str] = {
         "uint32 width_px\nuint32 height_px\nselfdrive_msgs/LaneStrip[] strips\n"
     ),
     "selfdrive_msgs/msg/ModeTransition": (
-        "# A change of drive mode; t_s is on the frame clock of selfdrive_msgs/StepInfo.\n"
-        "float64 t_s\nstring from_mode\nstring to_mode\nstring reason\n"
+        "# A change of drive mode; t_s is on the frame clock of selfdrive_msgs/StepInfo. cause\n"
+        "# names why (selfdrive.control.signs.Cause: for programs), reason says it in words.\n"
+        "float64 t_s\nstring from_mode\nstring to_mode\nstring cause\nstring reason\n"
     ),
     "selfdrive_msgs/msg/DriveMode": (
         "# The mode the core is in after this frame, why it commanded what it did, and the\n"
