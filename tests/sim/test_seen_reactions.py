@@ -54,7 +54,7 @@ def junction(d_sign_m: float, radius_m: float, oracle: dict | None = None, inter
 
 
 def run(sc: dict, seed: int = 0):
-    transitions, events, poses = [], [], []
+    transitions, events = [], []
 
     def sink(rec):
         transitions.extend(rec.debug.transitions)
