@@ -373,11 +373,11 @@ class WaitingDriver(Driver):
         super().__init__()
         self.det, self.frames, self.saw_detector = det, 0, []
 
-    def perceive(self, bgr):
+    def perceive(self, bgr, state=None):
         started = self.det.started.setdefault(self.frames, threading.Event())
         self.saw_detector.append(started.wait(0.5 if self.frames < 2 else 0.0))
         self.frames += 1
-        return super().perceive(bgr)
+        return super().perceive(bgr, state)
 
 
 @pytest.mark.parametrize("overlap", [False, True])
