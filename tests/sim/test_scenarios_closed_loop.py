@@ -44,7 +44,8 @@ def test_the_full_mission_meets_the_driving_targets():
     red = next(e["t_s"] for e in report.events if e["kind"] == "red_stop")
     green = next(e["t_s"] for e in report.events if e["kind"] == "green_go")
     light = session.world.objects_of(__import__("selfdrive.sim.world", fromlist=["TrafficLight"]).TrafficLight)[0]
-    assert light.state_at(green - 0.1) == "red" and light.state_at(green + 0.05) == "green"
+    # ... and went once green was confirmed (seen over signs.cue_confirm_s, 0.2 s)
+    assert light.state_at(green) == "green" and light.state_at(green - 0.35) == "red"
     assert green - red > 4.0
 
 
