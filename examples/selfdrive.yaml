@@ -52,6 +52,22 @@ steering:
   slow_speed_mps: 0.10
   stale_s: 0.5                  # a gap in the frames this long resets the PID integral
   line_lost_s: 0.5              # without a line, coast this long on the last steering, then stop
+  # geometric: in a curve the speed drops so its turn rate (speed x curvature) uses at most this
+  # share of wz_limit_radps, and rises again at most this fast after it
+  turn_share: 0.85
+  speed_up_mpss: 0.3
+
+# After the coast and the stop, the geometric law searches for a lost line: it waits, turns on
+# the spot towards where it last saw the lane (mecanum, differential; an Ackermann chassis waits),
+# up to angle_deg, then back the other way, resumes once a line is seen for confirm_s, and gives
+# up with a held stop after total_s. enabled: null = on for law geometric, off for law original.
+search:
+  enabled: null                 # false switches it off (the robot then stops for good)
+  wait_s: 1.0
+  wz_radps: 0.3
+  angle_deg: 90.0
+  confirm_s: 0.1
+  total_s: 25.0
 
 signs:
   confidence: {go: 0.8, right: 0.8, park: 0.8, red: 0.8, green: 0.8, crosswalk: 0.8}

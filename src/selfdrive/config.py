@@ -219,6 +219,13 @@ class SteeringConfig:
     stale_s: float = field(default=0.5, metadata=_rng(0.0, None, lo_open=True))
     #: Without a line the robot keeps the last steering for this long, then stops.
     line_lost_s: float = field(default=0.5, metadata=_rng(0.0, None))
+    #: Geometric law: in a curve the speed drops so that the turn rate the curvature needs
+    #: takes at most this share of ``wz_limit_radps`` (the rest is the pursuit's room to
+    #: correct an offset; 0.85 leaves 0.12 rad/s of the default 0.8).
+    turn_share: float = field(default=0.85, metadata=_rng(0.0, 1.0, lo_open=True))
+    #: ... and comes back up at most this fast (m/s²) once the curve is behind: cruise speed
+    #: in half a second, gentle against the grip of a small robot's wheels.
+    speed_up_mpss: float = field(default=0.3, metadata=_rng(0.0, 10.0, lo_open=True))
 
     def __post_init__(self) -> None:
         if self.law not in ("original", "geometric"):
@@ -227,6 +234,34 @@ class SteeringConfig:
             raise ValueError(f"measure must be 'max_x' or 'centroid', got {self.measure!r}")
         if self.slow_speed_mps > self.cruise_speed_mps:
             raise ValueError("slow_speed_mps must not exceed cruise_speed_mps")
+
+
+@dataclass(frozen=True, slots=True)
+class SearchConfig:
+    """Finding a lost line again (the geometric law; see docs/architecture.md).
+
+    After the coast (``steering.line_lost_s``) the robot stops. If no line returns within
+    ``wait_s``, it turns on the spot at ``wz_radps`` towards the side where the lane was last
+    seen, up to ``angle_deg``, then back the other way to ``angle_deg`` on that side, and so
+    on; a line seen for ``confirm_s`` resumes lane keeping. After ``total_s`` without one it
+    gives up: a held stop. An Ackermann chassis cannot turn on the spot and waits stopped.
+    ``enabled`` None means on for ``steering.law: geometric``, off for ``original`` (the
+    JetAuto program stops for good).
+    """
+
+    enabled: bool | None = None
+    #: A dash gap or a glare is over within a second (0.15 m of road at cruise speed).
+    wait_s: float = field(default=1.0, metadata=_rng(0.0, 60.0))
+    #: Slowly: 0.01 rad a frame at 30 fps, so a line crosses a 66 deg view in about 4 s of
+    #: frames, with no motion blur.
+    wz_radps: float = field(default=0.3, metadata=_rng(0.0, 2.0, lo_open=True))
+    #: A quarter turn each way: with a 66 deg camera the sweep covers 246 deg around the robot,
+    #: which holds a lane left in any curve of up to 90 deg.
+    angle_deg: float = field(default=90.0, metadata=_rng(0.0, 180.0, lo_open=True))
+    #: Three frames at 30 fps.
+    confirm_s: float = field(default=0.1, metadata=_rng(0.0, 5.0))
+    #: The wait and one sweep out and back (1 + 5.2 + 10.5 s at the defaults) and some margin.
+    total_s: float = field(default=25.0, metadata=_rng(0.0, 600.0, lo_open=True))
 
 
 @dataclass(frozen=True, slots=True)
@@ -374,6 +409,7 @@ class Config:
     lane: LaneConfig = field(default_factory=LaneConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     steering: SteeringConfig = field(default_factory=SteeringConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
     signs: SignsConfig = field(default_factory=SignsConfig)
     park: ParkConfig = field(default_factory=ParkConfig)
     chassis: ChassisConfig = field(default_factory=ChassisConfig)
@@ -487,6 +523,9 @@ def config_from_dict(data: dict | None, source: str = "<config>") -> Config:
         cfg = build_dataclass(Config, data, "")
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from None
+    if cfg.search.enabled and cfg.steering.law == "original":
+        raise ConfigError(f"{source}: key 'search.enabled' is true, but steering.law 'original' (the JetAuto "
+                          "program) does not search for a lost line; use steering.law: geometric or drop the key.")
     if cfg.lane.lab_config:
         lab_path = Path(cfg.lane.lab_config)
         if not lab_path.is_absolute() and source not in ("<config>",):

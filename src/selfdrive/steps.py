@@ -48,6 +48,9 @@ class StepRecord:
         }
         if self.debug.pid is not None:
             rec["pid"] = self.debug.as_dict()["pid"]
+        if self.debug.speed_cap_mps is not None:
+            # the curve's turn-rate limit held the speed down
+            rec["speed_limited"] = {"cap_mps": round(self.debug.speed_cap_mps, 4)}
         if self.debug.transitions:
             rec["transitions"] = [t.as_dict() for t in self.debug.transitions]
         rec.update(self.extra)

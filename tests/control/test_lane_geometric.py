@@ -174,7 +174,7 @@ def test_the_driver_perceives_through_its_law():
 
 
 def test_without_a_lane_the_robot_drives_on_as_far_as_it_saw_the_lane_then_stops():
-    driver = Driver(CFG)
+    driver = Driver(config_from_dict({"search": {"enabled": False}}))
     state = driver.initial_state(0.0)
     t, seen = 0.0, road_obs(arc_through_robot(2.0), near=arc_through_robot(2.0))
     for _ in range(10):

@@ -41,10 +41,54 @@ def test_lane_worlds_have_left_and_right_curves_within_the_ranges(seed):
     w = World.from_spec(g.world_spec)
     arcs = lane_arcs(g.world_spec)
     assert any(a["angle_deg"] > 0 for a in arcs) and any(a["angle_deg"] < 0 for a in arcs)
-    assert all(0.35 <= a["radius_m"] <= 2.0 for a in arcs)
-    assert 0.36 <= w.lane_width_m <= 0.44
-    assert 0.02 <= w.line_width_m <= 0.035
+    if g.meta["tight"]:
+        # a narrow lane with curves from R 0.2 m, at least one of R 0.3 m or less, whose inner
+        # line keeps a radius of its own; the scenario sees it with a small robot's camera
+        assert all(0.2 <= a["radius_m"] <= 1.0 for a in arcs) and min(a["radius_m"] for a in arcs) <= 0.3
+        assert all(a["radius_m"] - w.lane_width_m / 2 >= G.TIGHT_INNER_MIN_M - 1e-9 for a in arcs)
+        assert 0.22 <= w.lane_width_m <= 0.30 and 0.015 <= w.line_width_m <= 0.025
+        assert g.scenario["camera"]["hfov_deg"] == 91.0
+        assert g.scenario["config"] == {"camera": G.TIGHT_CAMERA, "lane": {"width_m": w.lane_width_m}}
+    else:
+        assert all(0.35 <= a["radius_m"] <= 2.0 for a in arcs)
+        assert 0.36 <= w.lane_width_m <= 0.44
+        assert 0.02 <= w.line_width_m <= 0.035
+        assert "camera" not in g.scenario
+    if g.meta["dashed"]:
+        dash, gap = w.yellow_dash_m
+        assert 0.04 <= dash <= 0.12 and 0.5 * dash - 1e-3 <= gap <= 1.5 * dash + 1e-3
+    else:
+        assert w.yellow_dash_m is None
     assert max(w.mat_size_m) <= 6.0
+
+
+def test_suites_hold_dashed_and_tight_worlds_in_their_shares():
+    metas = [G.generate_world(G.world_seed(0, i), "lane").meta for i in range(100)]
+    tight = sum(m["tight"] for m in metas)
+    dashed = sum(m["dashed"] for m in metas)
+    # 30 % and 50 %, within three standard deviations of 100 draws
+    assert 16 <= tight <= 44 and 35 <= dashed <= 65
+    assert any(m["tight"] and m["dashed"] for m in metas)
+    assert not any(G.generate_world(s, "mission").meta["dashed"] for s in range(10))
+
+
+def test_a_dashed_line_is_painted_in_dashes_and_gaps():
+    from selfdrive.sim.render import paint_ground
+    from selfdrive.sim.world import YELLOW_BGR
+
+    spec = {"lane_width_m": 0.4, "route": [{"straight": 1.0}], "yellow_dash": {"dash_m": 0.1, "gap_m": 0.1},
+            "mat": {"origin_m": [-0.2, -0.5], "size_m": [1.4, 1.0]}}
+    img = paint_ground(World.from_spec(spec), px_per_m=200.0)
+    # the yellow line runs 0.2 m left of the route (y = 0.2: texture row 60 from the top)
+    row = img[int(round((0.5 - 0.2) * 200))]
+    yellow = np.all(np.abs(row.astype(int) - YELLOW_BGR) < 40, axis=1)
+    xs = np.flatnonzero(yellow) / 200.0 - 0.2  # metres along the route
+    assert len(xs) > 0
+    # five dashes of 0.1 m from s = 0, 0.1 m apart: paint only in [0, 0.1], [0.2, 0.3], ...
+    assert np.all(((xs + 0.006) % 0.2) <= 0.1 + 0.012)
+    assert {int(x // 0.2) for x in xs} == {0, 1, 2, 3, 4}
+    with pytest.raises(ConfigError, match="yellow_dash.gap_m"):
+        World.from_spec({**spec, "yellow_dash": {"dash_m": 0.1, "gap_m": -1}})
 
 
 def _min_distance_to_other_road(w: World) -> float:

@@ -75,6 +75,8 @@ class StepDebug:
     measurement_frac: float | None = None
     #: The path point the geometric law pursued (robot frame, metres).
     target_m: tuple[float, float] | None = None
+    #: The speed cap (m/s) of a curve's turn-rate limit, when it held the speed down.
+    speed_cap_mps: float | None = None
 
     def as_dict(self) -> dict[str, object]:
         out: dict[str, object] = {"mode": self.mode.value, "reason": self.reason}
@@ -277,13 +279,16 @@ class Driver:
             speed = cfg.steering.slow_speed_mps if mode is Mode.SLOW else cfg.steering.cruise_speed_mps
             state, out = self._follow(state, lane, speed, t_s, moved_m)
             cmd, reason = out.cmd, out.reason
+            if out.hold:  # the law gave up (a lost line not found again): a held stop
+                state = dataclasses.replace(state, held_from=state.mode)
+                go(Mode.HELD, reason)
 
         cmd = limit_twist(cmd, cfg.chassis)
         state = dataclasses.replace(state, last_t_s=t_s, last_cmd=cmd)
         if out is None:
             return state, cmd, StepDebug(state.mode, tuple(transitions), reason, None, cues)
         return state, cmd, StepDebug(
-            state.mode, tuple(transitions), reason, out.pid, cues, out.measurement, out.target_m
+            state.mode, tuple(transitions), reason, out.pid, cues, out.measurement, out.target_m, out.speed_cap_mps
         )
 
     def _follow(
@@ -292,7 +297,7 @@ class Driver:
         if not lane.found:
             lost_s = math.inf if state.last_line_t_s is None else t_s - state.last_line_t_s
             # no lane: the law coasts (as far as it knows the lane), then stops
-            out = self.law.lost(state.law, moved_m, lost_s, speed_mps, state.last_cmd)
+            out = self.law.lost(state.law, moved_m, lost_s, speed_mps, state.last_cmd, t_s)
         else:
             out = self.law.follow(state.law, lane, speed_mps, t_s, moved_m)
         return dataclasses.replace(state, law=out.state), out

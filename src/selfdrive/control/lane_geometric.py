@@ -21,20 +21,35 @@ which is plain pure pursuit again.
 
 With one line seen, the centre is half the lane width from it; the width is the one
 measured while both lines were seen (smoothed over ``WIDTH_TAU_S``), or the configured
-width before any was measured.
+width before any was measured. A dashed line is fitted on the points of many frames
+(:mod:`selfdrive.perception.line_track`).
+
+**Speed follows curvature.** The turn rate a curve needs is the speed times its curvature;
+past ``wz_limit_radps`` the robot would run wide. So the speed is capped at
+``turn_share * wz_limit_radps / |kappa|`` for the largest remembered curvature between the
+robot and the look-ahead point (the curve it is in or about to enter), and the cap rises
+after the curve at most at ``speed_up_mpss``. Should the command still need more than the
+limit (a correction on top of a tight curve), the speed is cut, never the turn: the robot
+keeps the curvature it wants. The step's log says when the cap shaped the speed.
+
+**A lost line is searched for** (:mod:`selfdrive.control.search`): after the coast and the
+stop the robot waits, then turns on the spot towards where it last saw the lane, and back,
+until a line is confirmed or the search gives up with a held stop.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from selfdrive.config import Config
+from selfdrive.control import search
 from selfdrive.control.lane_law import LawOutput
-from selfdrive.perception.road import NEAR_SPAN_M, observe_road
+from selfdrive.perception import line_track
+from selfdrive.perception.road import NEAR_SPAN_M, observe_road, scan_geometry
 from selfdrive.types import STOP, LaneObservation, PathFit, Twist
 
 #: Time constant of the measured lane width's smoothing (seconds): many frames, so one
@@ -66,6 +81,15 @@ class GeometricState:
     odometer_m: float = 0.0
     trail_m: tuple[float, ...] = ()
     trail_1pm: tuple[float, ...] = ()
+    #: The speed cap the curvature set (m/s; None: none yet), the time of the last command
+    #: and its turn rate (rad/s), and the side the lane was last seen on (+1 left, -1 right).
+    speed_cap_mps: float | None = None
+    t_s: float | None = None
+    wz_radps: float = 0.0
+    side: float = 1.0
+    #: The lost-line search and the lines' points remembered across frames.
+    search: search.SearchState = field(default_factory=search.SearchState)
+    lines: line_track.LineMemory = field(default_factory=line_track.LineMemory)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,25 +119,73 @@ class GeometricLaw:
         # a manoeuvre drove off the remembered lane; its width is still the road's
         return GeometricState(state.width_m, state.width_t_s)
 
+    @property
+    def searches(self) -> bool:
+        """Whether this law searches for a lost line (``search.enabled``, on by default)."""
+        return self.cfg.search.enabled is not False
+
     def lost(
-        self, state: GeometricState, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist
+        self, state: GeometricState, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist,
+        t_s: float = 0.0,
     ) -> LawOutput:
         """Without a lane in view the robot drives on along the lane it remembers, as far as it
         saw it (the camera sees nothing of the last 0.3 m before it, so a lane that ends, or a
-        glare, is still known there); beyond, it coasts ``line_lost_s`` on the last steering,
-        then stops."""
-        state = GeometricState(state.width_m, state.width_t_s, state.odometer_m + moved_m,
-                               state.trail_m, state.trail_1pm)
+        glare, is still known there); beyond, it coasts ``line_lost_s`` on the last command,
+        then stops, and then searches (see :mod:`selfdrive.control.search`)."""
+        st = self.cfg.steering
+        turned = self._turned(state, moved_m, last_cmd, t_s)
+        state = replace(state, odometer_m=state.odometer_m + moved_m, t_s=t_s,
+                        lines=line_track.move(state.lines, moved_m, turned))
+        if state.search.active or state.search.phase is search.Phase.GAVE_UP:
+            step = search.lost(state.search, self.cfg.search, t_s, last_cmd.wz_radps,
+                               self.cfg.chassis.kind != "ackermann")
+            return self._searching(state, step)
         if state.trail_m and state.odometer_m < state.trail_m[-1] + NEAR_SPAN_M / 2.0:
             kappa = self.profile(state, np.zeros(1))
             assert kappa is not None
-            wz = min(max(speed_mps * float(kappa[0]), -self.cfg.steering.wz_limit_radps),
-                     self.cfg.steering.wz_limit_radps)
-            return LawOutput(state, Twist(speed_mps, 0.0, wz), "line lost: following the remembered lane",
-                             measurement=float(kappa[0]))
-        if lost_s <= self.cfg.steering.line_lost_s:
-            return LawOutput(state, Twist(speed_mps, 0.0, last_cmd.wz_radps), "line lost: coasting")
-        return LawOutput(state, STOP, "line lost: stopped")
+            k0 = float(kappa[0])
+            v, cap = self._speed(state, k0, [k0], speed_mps, t_s)
+            state = replace(state, speed_cap_mps=cap, wz_radps=v * k0)
+            return LawOutput(state, Twist(v, 0.0, v * k0), "line lost: following the remembered lane",
+                             measurement=k0, speed_cap_mps=cap if v < speed_mps else None)
+        if lost_s <= st.line_lost_s:
+            # on the last command: its speed suits its turn (the speed cap set both)
+            v = min(speed_mps, last_cmd.vx_mps) if last_cmd.vx_mps > 0.0 else speed_mps
+            return LawOutput(replace(state, wz_radps=last_cmd.wz_radps), Twist(v, 0.0, last_cmd.wz_radps),
+                             "line lost: coasting")
+        if self.searches:
+            return self._searching(state, search.lost(search.start(t_s, state.side), self.cfg.search, t_s, 0.0,
+                                                      self.cfg.chassis.kind != "ackermann"))
+        return LawOutput(replace(state, wz_radps=0.0), STOP, "line lost: stopped")
+
+    def _searching(self, state: GeometricState, step: search.SearchStep) -> LawOutput:
+        cmd = step.cmd if step.cmd is not None else STOP
+        state = replace(state, search=step.state, wz_radps=cmd.wz_radps)
+        return LawOutput(state, cmd, step.reason, hold=step.hold)
+
+    def _turned(self, state: GeometricState, moved_m: float, last_cmd: Twist | None, t_s: float) -> float:
+        """The turn since the last step (rad), from the turn rate then in force."""
+        wz = state.wz_radps if last_cmd is None else last_cmd.wz_radps
+        if state.t_s is None:
+            return 0.0
+        dt = min(max(0.0, t_s - state.t_s), self.cfg.steering.stale_s)
+        return wz * dt
+
+    def _speed(self, state: GeometricState, kappa_cmd: float, kappa_ahead: list[float], speed_mps: float,
+               t_s: float) -> tuple[float, float]:
+        """The speed for a command of curvature ``kappa_cmd`` with the curvatures ``kappa_ahead``
+        between the robot and its look-ahead point: (speed, the rate-limited cap)."""
+        st = self.cfg.steering
+        k_ahead = max((abs(k) for k in kappa_ahead), default=0.0)
+        cap = st.turn_share * st.wz_limit_radps / k_ahead if k_ahead > 1e-9 else math.inf
+        cap = min(cap, self.cfg.chassis.max_linear_mps)
+        if state.speed_cap_mps is not None and state.t_s is not None:
+            dt = min(max(0.0, t_s - state.t_s), st.stale_s)
+            cap = min(cap, state.speed_cap_mps + st.speed_up_mpss * dt)
+        v = min(speed_mps, cap)
+        if abs(v * kappa_cmd) > st.wz_limit_radps:
+            v = st.wz_limit_radps / abs(kappa_cmd)  # cut the speed, keep the curvature
+        return v, cap
 
     # -- the command ----------------------------------------------------------------------
 
@@ -121,22 +193,46 @@ class GeometricLaw:
         self, state: GeometricState, lane: LaneObservation, speed_mps: float, t_s: float, moved_m: float = 0.0
     ) -> LawOutput:
         st = self.cfg.steering
+        turned = self._turned(state, moved_m, None, t_s)
+        state = replace(state, lines=line_track.move(state.lines, moved_m, turned))
+        if lane.road is not None:
+            geo = scan_geometry(self.cfg.camera, self.cfg.lane, lane.width_px, lane.height_px)
+            lines, lane = line_track.fill(state.lines, lane, self.cfg.lane, geo)
+            state = replace(state, lines=lines)
         road = lane.road
+        if state.search.active:
+            step = search.seen(state.search, self.cfg.search, t_s, state.wz_radps)
+            if step.cmd is not None:
+                out = self._searching(replace(state, odometer_m=state.odometer_m + moved_m, t_s=t_s), step)
+                return out
+            # found: lane keeping starts over from here (the robot turned off the remembered lane)
+            state = replace(self.reset(state), search=step.state, t_s=t_s, lines=state.lines)
+            moved_m = 0.0
         state = self._learn(state, lane, t_s, moved_m)
         path = self.centre(state, lane)
         if road is None:
-            return LawOutput(state, Twist(speed_mps, 0.0, 0.0),
+            return LawOutput(replace(state, t_s=t_s), Twist(speed_mps, 0.0, 0.0),
                              "lane keeping: no road observation (perceive with Driver.perceive)")
         if path is None:
-            return LawOutput(state, Twist(speed_mps, 0.0, 0.0), "lane keeping: no centre path")
+            return LawOutput(replace(state, t_s=t_s), Twist(speed_mps, 0.0, 0.0), "lane keeping: no centre path")
         reach = max(st.lookahead_m, road.range_m[0])
         # the pursued point is measured on the fit of the nearest stretch: the whole view's
         # fit bends it towards a curve far ahead
         near = self.near_centre(state, lane)
         p = self.pursue(state, near if near is not None else path, reach)
-        wz = min(max(speed_mps * p.kappa_1pm, -st.wz_limit_radps), st.wz_limit_radps)
-        return LawOutput(state, Twist(speed_mps, 0.0, wz), f"lane keeping ({road.seen.value})",
-                         measurement=p.kappa_1pm, target_m=p.target_m)
+        ahead = self.profile(state, np.arange(0.0, reach, PROFILE_STEP_M))
+        kappas = [p.kappa_1pm, p.feed_forward_1pm] + ([] if ahead is None else ahead.tolist())
+        v, cap = self._speed(state, p.kappa_1pm, kappas, speed_mps, t_s)
+        wz = min(max(v * p.kappa_1pm, -st.wz_limit_radps), st.wz_limit_radps)
+        side = state.side
+        if p.target_m is not None and abs(p.target_m[1]) > 1e-3:
+            side = 1.0 if p.target_m[1] > 0 else -1.0
+        elif abs(p.kappa_1pm) > 0.1:
+            side = 1.0 if p.kappa_1pm > 0 else -1.0
+        state = replace(state, speed_cap_mps=cap, t_s=t_s, wz_radps=wz, side=side)
+        return LawOutput(state, Twist(v, 0.0, wz), f"lane keeping ({road.seen.value})",
+                         measurement=p.kappa_1pm, target_m=p.target_m,
+                         speed_cap_mps=cap if v < speed_mps - 1e-9 else None)
 
     def pursue(self, state: GeometricState, path: PathFit, reach_m: float) -> Pursuit:
         """The curvature to command for centre path ``path`` and the remembered curvatures."""
@@ -197,7 +293,8 @@ class GeometricLaw:
             k.insert(i, road.near_curvature_1pm)
         start = bisect.bisect_left(d, odo - TRAIL_BEHIND_M)
         start = max(start, len(d) - TRAIL_MAX)
-        return GeometricState(width, width_t, odo, tuple(d[start:]), tuple(k[start:]))
+        return replace(state, width_m=width, width_t_s=width_t, odometer_m=odo, trail_m=tuple(d[start:]),
+                       trail_1pm=tuple(k[start:]))
 
     def centre(self, state: GeometricState, lane: LaneObservation) -> PathFit | None:
         """The path to follow: the lane centre (with the learnt width if one line is seen),

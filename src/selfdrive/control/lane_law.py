@@ -33,6 +33,10 @@ class LawOutput:
     pid: PidOutput | None = None
     measurement: float | None = None
     target_m: tuple[float, float] | None = None
+    #: The speed cap (m/s) when it held the speed below the mode's (a curve's turn-rate limit).
+    speed_cap_mps: float | None = None
+    #: The law gives up: the driver holds the robot (a lost line that a search did not find).
+    hold: bool = False
 
 
 class LaneLaw(Protocol):
@@ -51,10 +55,11 @@ class LaneLaw(Protocol):
         was learnt about the road itself (its width) is kept, the rest cleared."""
         ...
 
-    def lost(self, state: Any, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist) -> LawOutput:
-        """The command for a frame without a lane, ``lost_s`` after the last one with it (the
-        robot coasted ``moved_m`` since the previous frame, under ``last_cmd``): coast for a
-        while, then stop."""
+    def lost(self, state: Any, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist,
+             t_s: float) -> LawOutput:
+        """The command for a frame at ``t_s`` without a lane, ``lost_s`` after the last one with
+        it (the robot coasted ``moved_m`` since the previous frame, under ``last_cmd``): coast
+        for a while, then stop (and the geometric law then searches)."""
         ...
 
     def follow(self, state: Any, lane: LaneObservation, speed_mps: float, t_s: float, moved_m: float) -> LawOutput:

@@ -41,7 +41,8 @@ class OriginalLaw:
     def reset(self, state: PidState) -> PidState:
         return PidState()
 
-    def lost(self, state: PidState, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist) -> LawOutput:
+    def lost(self, state: PidState, moved_m: float, lost_s: float, speed_mps: float, last_cmd: Twist,
+             t_s: float = 0.0) -> LawOutput:
         # no line: the PID starts over; coast on the last steering briefly, then stop
         if lost_s <= self.cfg.steering.line_lost_s:
             return LawOutput(PidState(), Twist(speed_mps, 0.0, last_cmd.wz_radps), "line lost: coasting")

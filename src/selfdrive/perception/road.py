@@ -385,6 +385,17 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
                 sel = idx[chain]
                 found[color] = (x[sel], y[sel], uc[sel], v[sel])
 
+    return road_from_lines(found, lane, geo, crossings)
+
+
+def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], lane: LaneConfig,
+                    geo: ScanGeometry, crossings: tuple[float, ...] = ()) -> RoadObservation:
+    """The lane from the lines' points: ``found`` maps ``yellow`` and ``white`` to their
+    ground x, ground y, image u and image v arrays (one frame's tracks, or those joined with
+    the points remembered from earlier frames, see :mod:`selfdrive.perception.line_track`)."""
+    n_rows = len(geo.rows_px)
+    lane_w = lane.width_m
+    line_w = lane.line_width_m
     range_m = (geo.near_m, geo.far_m)
     # the nearest line seen (a low or wide camera sees ground nearer than the lines enter the view)
     near = min((float(f[0].min()) for f in found.values()), default=geo.near_m)

@@ -53,7 +53,7 @@ KINDS: tuple[str, ...] = ("lane", "mission")
 VEHICLES: tuple[str, ...] = ("mecanum", "differential", "ackermann")
 
 #: Version of the drawing rules: the same seed gives the same world within one version.
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 
 MAT_LIMIT_M = 6.0
 MAT_BORDER_M = 0.4
@@ -62,6 +62,22 @@ ROAD_GAP_M = 0.22
 #: Two points further apart than this along the road are "other road" for the clearance test.
 SAME_ROAD_S_M = 1.0
 RADIUS_RANGE_M = (0.35, 2.0)
+#: A share of the lane worlds is *tight*: a narrow lane (0.22 to 0.30 m, as on small robots'
+#: tile tracks) with curves from R 0.2 m, tighter than a 0.15 m/s robot can turn at 0.8 rad/s
+#: (so it must slow down in them), seen with a small robot's wide, low camera.
+TIGHT_SHARE = 0.3
+TIGHT_LANE_RANGE_M = (0.22, 0.30)
+TIGHT_LINE_RANGE_M = (0.015, 0.025)
+TIGHT_RADIUS_RANGE_M = (0.2, 1.0)
+#: The inner line of a tight curve keeps at least this radius (its paint must not close up).
+TIGHT_INNER_MIN_M = 0.08
+#: The camera of a tight world: a small robot's (91 deg wide, 0.11 m up, pitched 19 deg).
+TIGHT_CAMERA = {"hfov_deg": 91.0, "height_m": 0.11, "pitch_deg": 19.0, "forward_m": 0.10}
+#: Half of the worlds have a dashed yellow (centre) line: dashes 0.04 to 0.12 m, gaps 0.5 to
+#: 1.5 times the dash.
+DASHED_SHARE = 0.5
+DASH_RANGE_M = (0.04, 0.12)
+GAP_RANGE_FRAC = (0.5, 1.5)
 INTERSECTION_RADIUS_RANGE_M = (0.30, 0.60)
 SIGN_BEFORE_INTERSECTION_RANGE_M = (0.30, 1.50)
 LESSON_SLOT_BEFORE_SIGN_M = 0.316
@@ -134,7 +150,7 @@ def _u(rng: np.random.Generator, lo: float, hi: float, nd: int = 3) -> float:
     return round(float(rng.uniform(lo, hi)), nd)
 
 
-def _curve(rng: np.random.Generator, sign: float, r_range: tuple[float, float] = RADIUS_RANGE_M) -> dict:
+def _curve(rng: np.random.Generator, sign: float, r_range: tuple[float, float]) -> dict:
     lo, hi = r_range
     r = round(float(math.exp(rng.uniform(math.log(lo), math.log(hi)))), 3)
     max_deg = min(180.0, math.degrees(2.5 / r))
@@ -142,13 +158,14 @@ def _curve(rng: np.random.Generator, sign: float, r_range: tuple[float, float] =
     return {"arc": {"radius_m": r, "angle_deg": sign * ang}}
 
 
-def _curve_run(rng: np.random.Generator, n: int, signs: list[float]) -> list[dict]:
+def _curve_run(rng: np.random.Generator, n: int, signs: list[float],
+               r_range: tuple[float, float] = RADIUS_RANGE_M) -> list[dict]:
     """``n`` curves with the given turn directions, some joined by short straights."""
     out: list[dict] = []
     for i in range(n):
         if i > 0 and rng.random() < 0.6:
             out.append({"straight": _u(rng, 0.2, 1.0)})
-        out.append(_curve(rng, signs[i]))
+        out.append(_curve(rng, signs[i], r_range))
     return out
 
 
@@ -165,11 +182,25 @@ def _signs(rng: np.random.Generator, n: int, need_left: bool, need_right: bool) 
 
 
 def _draw_course(rng: np.random.Generator, kind: str) -> tuple[dict, dict] | None:
-    lane_w = _u(rng, 0.36, 0.44)
-    line_w = _u(rng, 0.020, 0.035, 4)
+    tight = kind == "lane" and bool(rng.random() < TIGHT_SHARE)
+    if tight:
+        lane_w = _u(rng, *TIGHT_LANE_RANGE_M)
+        line_w = _u(rng, *TIGHT_LINE_RANGE_M, 4)
+        r_range = (max(TIGHT_RADIUS_RANGE_M[0], round(lane_w / 2 + TIGHT_INNER_MIN_M, 3)), TIGHT_RADIUS_RANGE_M[1])
+    else:
+        lane_w = _u(rng, 0.36, 0.44)
+        line_w = _u(rng, 0.020, 0.035, 4)
+        r_range = RADIUS_RANGE_M
+    dash = None
+    if kind == "lane" and rng.random() < DASHED_SHARE:
+        dash_m = _u(rng, *DASH_RANGE_M)
+        dash = {"dash_m": dash_m, "gap_m": round(dash_m * float(rng.uniform(*GAP_RANGE_FRAC)), 3)}
     route: list[dict] = [{"straight": _u(rng, 0.8, 1.2)}]
     objects: list[dict] = []
-    meta: dict[str, Any] = {"kind": kind, "lane_width_m": lane_w, "line_width_m": line_w}
+    meta: dict[str, Any] = {"kind": kind, "lane_width_m": lane_w, "line_width_m": line_w, "tight": tight,
+                            "dashed": dash is not None}
+    if dash is not None:
+        meta.update(dash_m=dash["dash_m"], gap_m=dash["gap_m"])
     half = lane_w / 2.0
 
     def length_so_far() -> float:
@@ -177,7 +208,9 @@ def _draw_course(rng: np.random.Generator, kind: str) -> tuple[dict, dict] | Non
 
     if kind == "lane":
         n = int(rng.integers(3, 7))
-        route += _curve_run(rng, n, _signs(rng, n, True, True))
+        route += _curve_run(rng, n, _signs(rng, n, True, True), r_range)
+        if tight and not any(seg["arc"]["radius_m"] <= 0.3 for seg in route if "arc" in seg):
+            return None  # a tight world has at least one curve of R 0.3 m or less
         route.append({"straight": _u(rng, RUN_OUT_M + 0.2, RUN_OUT_M + 0.6)})
     else:
         # before the crosswalk: 0-2 curves
@@ -238,6 +271,8 @@ def _draw_course(rng: np.random.Generator, kind: str) -> tuple[dict, dict] | Non
                             "start": {"x_m": 0.0, "y_m": 0.0, "yaw_deg": 0.0}, "route": route}
     if objects:
         spec["objects"] = objects
+    if dash is not None:
+        spec["yellow_dash"] = dash
     if kind == "mission":
         spec["mission_end_s_m"] = meta["slot_s_m"]
     arcs = [seg["arc"] for seg in route if "arc" in seg]
@@ -353,6 +388,10 @@ def _scenario(rng: np.random.Generator, name: str, seed: int, kind: str, spec: d
     }
     if vehicle is not None:
         sc["vehicle"] = {"model": vehicle}
+    if meta.get("tight"):
+        # a small robot's camera; its driver states the camera and the lane width, nothing else
+        sc["camera"] = dict(TIGHT_CAMERA)
+        sc["config"] = {"camera": dict(TIGHT_CAMERA), "lane": {"width_m": meta["lane_width_m"]}}
     expect: dict[str, Any] = {
         "max_rms_lateral_error_m": 0.02,
         "max_lateral_error_m": 0.06,
@@ -392,7 +431,10 @@ def _describe(kind: str, meta: dict) -> str:
     curves = f"{meta['left_curves']} left and {meta['right_curves']} right curves"
     r = meta.get("min_radius_m")
     text = (f"A generated {kind} world: {curves} (tightest R {r:.2f} m), lane {meta['lane_width_m']:.2f} m, "
-            f"line {meta['line_width_m'] * 100:.1f} cm.")
+            f"line {meta['line_width_m'] * 100:.1f} cm")
+    if meta.get("dashed"):
+        text += f", the yellow dashed ({meta['dash_m'] * 100:.0f} cm dashes, {meta['gap_m'] * 100:.0f} cm gaps)"
+    text += "; tight: a narrow lane and a small robot's wide, low camera." if meta.get("tight") else "."
     if kind == "mission":
         text += (f" Crosswalk and light, right sign {meta['sign_to_intersection_m']:.2f} m before an "
                  f"R {meta['intersection_radius_m']:.2f} m intersection, park slot shifted "

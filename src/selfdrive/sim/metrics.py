@@ -82,6 +82,8 @@ class LateralError:
     mean_abs_m: float
     heading_rms_deg: float
     samples: int
+    median_abs_m: float = math.nan
+    p95_abs_m: float = math.nan
 
     def as_dict(self) -> dict[str, object]:
         return _as_dict(self)
@@ -96,7 +98,7 @@ def lateral_error(track: RouteTrack, mask: np.ndarray | None = None) -> LateralE
     return LateralError(float(np.sqrt(np.mean(lat ** 2))), float(np.max(np.abs(lat))),
                         float(np.mean(np.abs(lat))),
                         float(np.degrees(np.sqrt(np.mean(track.heading_error_rad[m] ** 2)))),
-                        int(len(lat)))
+                        int(len(lat)), float(np.median(np.abs(lat))), float(np.percentile(np.abs(lat), 95)))
 
 
 @dataclass(frozen=True, slots=True)

@@ -135,6 +135,19 @@ def _line_mask(shape: tuple[int, int], t: np.ndarray, route: Route, lateral_m: f
     return mask
 
 
+def _dash_mask(shape: tuple[int, int], t: np.ndarray, route: Route, lateral_m: float, width_m: float,
+               dash_m: tuple[float, float]) -> np.ndarray:
+    """A dashed line: dashes of ``dash_m[0]`` with square ends, ``dash_m[1]`` apart, from s = 0."""
+    mask = np.zeros(shape, np.uint8)
+    dash, gap = dash_m
+    s0 = 0.0
+    while s0 < route.length_m:
+        s1 = min(s0 + dash, route.length_m)
+        _fill_route_band(mask, t, route, s0, s1, lateral_m - width_m / 2, lateral_m + width_m / 2, 0.005)
+        s0 += dash + gap
+    return mask
+
+
 def _blend(img: np.ndarray, mask: np.ndarray, color: tuple[int, int, int]) -> None:
     """Paint ``color`` over ``img`` in place with coverage ``mask`` (uint8 0..255)."""
     ys, xs = np.nonzero(mask)
@@ -166,7 +179,10 @@ def paint_ground(world: World, px_per_m: float = 500.0) -> np.ndarray:
         interiors.append(m)
     for lateral, color in ((-half, WHITE_BGR), (half, YELLOW_BGR)):
         for i, p in enumerate(paths):
-            m = _line_mask((h_px, w_px), t, p, lateral, lw_px)
+            if color == YELLOW_BGR and world.yellow_dash_m is not None:
+                m = _dash_mask((h_px, w_px), t, p, lateral, world.line_width_m, world.yellow_dash_m)
+            else:
+                m = _line_mask((h_px, w_px), t, p, lateral, lw_px)
             for j, other in enumerate(interiors):
                 if j != i:
                     m = cv2.subtract(m, other)

@@ -342,6 +342,8 @@ def score(session: SimSession, scenario: Scenario, transitions: tuple[Transition
     metrics: dict = {
         "rms_lateral_error_m": _r(lat.rms_m),
         "max_lateral_error_m": _r(lat.max_m),
+        "median_lateral_error_m": _r(lat.median_abs_m),
+        "p95_lateral_error_m": _r(lat.p95_abs_m),
         "rms_heading_error_deg": _r(lat.heading_rms_deg, 2),
         "lane_departures": dep.count,
         "time_out_of_lane_s": _r(dep.time_outside_s, 3),
@@ -398,6 +400,10 @@ def score(session: SimSession, scenario: Scenario, transitions: tuple[Transition
     if ex.max_lateral_error_m is not None and metrics["max_lateral_error_m"] is not None:
         check(metrics["max_lateral_error_m"] <= ex.max_lateral_error_m,
               f"max lateral error {metrics['max_lateral_error_m']:.4f} m > {ex.max_lateral_error_m} m")
+    for key, limit in (("median_lateral_error_m", ex.max_median_lateral_error_m),
+                       ("p95_lateral_error_m", ex.max_p95_lateral_error_m)):
+        if limit is not None and metrics[key] is not None:
+            check(metrics[key] <= limit, f"{key.replace('_', ' ')[:-2]} {metrics[key]:.4f} m > {limit} m")
     if ex.max_lane_departures is not None:
         check(dep.count <= ex.max_lane_departures, f"{dep.count} lane departures")
     if ex.max_red_light_violations is not None:

@@ -121,6 +121,9 @@ class Expect:
     events: tuple[str, ...] = ()
     max_rms_lateral_error_m: float | None = 0.02
     max_lateral_error_m: float | None = 0.06
+    #: The median and the 95th percentile of the absolute lateral error (m).
+    max_median_lateral_error_m: float | None = None
+    max_p95_lateral_error_m: float | None = None
     max_lane_departures: int | None = 0
     max_red_light_violations: int | None = 0
     min_distance_m: float | None = None

@@ -4,8 +4,9 @@ World frame: metres, x east, y north, yaw counter-clockwise from +x in radians. 
 chained from a start pose; positions along it are the arc length ``s_m`` and the lateral
 offset (+ = left of the direction of travel).
 
-The road is ``lane_width_m`` wide (0.40 m by default) with a solid yellow line on its left
-edge and a solid white line on its right edge, painted on a dark mat. Markings are painted
+The road is ``lane_width_m`` wide (0.40 m by default) with a yellow line on its left edge
+(solid, or dashed with ``yellow_dash``: a centre line) and a solid white line on its right
+edge, painted on a dark mat. Markings are painted
 along *painted paths*: the route itself plus one straight branch per :class:`Intersection`.
 
 Spec schema accepted by :meth:`World.from_spec` (all lengths in metres, angles in degrees)::
@@ -13,6 +14,7 @@ Spec schema accepted by :meth:`World.from_spec` (all lengths in metres, angles i
     {
       "lane_width_m": 0.40,            # optional
       "line_width_m": 0.028,           # optional, width of the painted lines
+      "yellow_dash": {"dash_m": 0.08, "gap_m": 0.1},  # optional: the yellow line dashed
       "start": {"x_m": 0, "y_m": 0, "yaw_deg": 0},   # optional, default the origin heading east
       "closed": true,                  # optional; if true the route must end on its start pose
       "route": [                       # required, at least one segment
@@ -383,6 +385,8 @@ class World:
     mat_origin_m: tuple[float, float] = (0.0, 0.0)
     mat_size_m: tuple[float, float] = (4.0, 4.0)
     mission_end_s_m: float | None = None
+    #: The yellow line's dashes, (dash, gap) along the road in metres; None = solid.
+    yellow_dash_m: tuple[float, float] | None = None
 
     # -- queries --------------------------------------------------------------------
     def objects_of(self, kind: type) -> tuple[Any, ...]:
@@ -424,7 +428,7 @@ class World:
 # -- spec parsing -------------------------------------------------------------------------
 
 _TOP_KEYS = {"lane_width_m", "line_width_m", "start", "closed", "route", "mat", "objects",
-             "mission_end_s_m"}
+             "mission_end_s_m", "yellow_dash"}
 
 
 def _fail(key: str, msg: str) -> ConfigError:
@@ -491,6 +495,10 @@ def _world_from_spec(spec: Mapping[str, Any]) -> World:
     line_w = _num(spec, "line_width_m", "", 0.028, positive=True)
     if line_w >= lane_w / 2:
         raise _fail("line_width_m", f"must be less than half the lane width, got {line_w}")
+    dash = None
+    if "yellow_dash" in spec:
+        d = _check_keys(spec["yellow_dash"], {"dash_m", "gap_m"}, "yellow_dash")
+        dash = (_num(d, "dash_m", "yellow_dash", positive=True), _num(d, "gap_m", "yellow_dash", positive=True))
     start = _pose(spec["start"], "start") if "start" in spec else Pose2D(0.0, 0.0, 0.0)
     closed = spec.get("closed", False)
     if not isinstance(closed, bool):
@@ -533,7 +541,7 @@ def _world_from_spec(spec: Mapping[str, Any]) -> World:
                 raise _fail(f"objects[{i}].s_m", f"= {o.s_m} is not the start of a right-turn "
                             "arc of the route (within 0.01 m)")
             snapped[i] = Intersection(starts[0], o.branch_length_m)
-    return World(route, lane_w, line_w, tuple(snapped), origin, size, end_s)
+    return World(route, lane_w, line_w, tuple(snapped), origin, size, end_s, dash)
 
 
 def _pair(d: Mapping[str, Any], key: str, path: str,

@@ -1,0 +1,149 @@
+"""Broken lines tracked across frames: a dashed line is one line, fitted on the ground.
+
+One frame of a dashed line shows a few dashes, and road perception's rows, a few
+centimetres apart on the ground, cross only some of them: a short dash falls between two
+rows, and near the robot, where the fit matters most, a gap may cover the whole stretch.
+But every dash is seen in many frames as it comes nearer. So the points each frame's
+tracks put on the ground are kept, carried along in the robot's frame by the motion
+since (the distance and the turn the commands gave: dead reckoning over a few tens of
+centimetres, whose error is a few millimetres), and forgotten once the robot has driven
+:data:`KEEP_M` since they were seen or they have left the view.
+
+A line whose points in this frame leave a gap of :data:`GAP_ROWS` rows or more between
+its nearest and farthest point is broken (a solid line is found in every row it crosses);
+it counts as dashed while the robot drives :data:`DASHED_FOR_M` from then. A dashed line
+is fitted on this frame's points together with the remembered ones that lie inside the
+view, so the nearest stretch has points even when a gap lies over it. A solid line is
+left as the frame saw it: memory would only blur a line that is all there.
+
+It is pure: frozen state and arrays in, a new state and a
+:class:`~selfdrive.types.RoadObservation` out (:func:`fill`, after :func:`move`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from selfdrive.config import LaneConfig
+from selfdrive.perception.road import ScanGeometry, road_from_lines
+from selfdrive.types import LaneObservation
+
+#: Points are forgotten once the robot has driven this far since they were seen: a dash and
+#: its gap at their longest (a gap is at most 1.5 dashes; dashes of a few to 12 cm), so every
+#: stretch of a dashed line is covered by the dash seen there within the last frames. Dead
+#: reckoning from the commands drifts further the further back it goes (in a tight curve
+#: a longer memory placed old points centimetres off).
+KEEP_M = 0.3
+#: ... or after this many of them per line (some 30 frames of a fully seen line).
+MAX_POINTS = 600
+#: A line missing from this many consecutive rows between points of it is broken (a solid
+#: line misses one row now and then in noise, hardly ever two).
+GAP_ROWS = 2
+#: A line that was broken counts as dashed while the robot drives this far on (a dash and its
+#: gap are some 0.1 to 0.3 m: one frame may show a single dash without a gap).
+DASHED_FOR_M = 0.5
+#: The two lines of the lane, by colour.
+COLOURS = ("yellow", "white")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LineMemory:
+    """The remembered points per colour, in the robot's frame now: arrays of (x, y, odometer
+    reading when seen); the odometer (m driven); and per colour the odometer reading until
+    which it counts as dashed."""
+
+    points: dict[str, np.ndarray] = field(default_factory=dict)
+    odometer_m: float = 0.0
+    dashed_until_m: dict[str, float] = field(default_factory=dict)
+
+    def dashed(self, colour: str) -> bool:
+        return self.odometer_m <= self.dashed_until_m.get(colour, -math.inf)
+
+
+def move(mem: LineMemory, moved_m: float, turned_rad: float) -> LineMemory:
+    """The memory after the robot drove ``moved_m`` along an arc turning ``turned_rad`` (+ left):
+    every point put into the new robot frame."""
+    if moved_m == 0.0 and turned_rad == 0.0:
+        return mem
+    # the displacement along the arc, in the old frame
+    if abs(turned_rad) < 1e-9:
+        dx, dy = moved_m, 0.0
+    else:
+        r = moved_m / turned_rad
+        dx, dy = r * math.sin(turned_rad), r * (1.0 - math.cos(turned_rad))
+    c, s = math.cos(turned_rad), math.sin(turned_rad)
+    points = {}
+    for colour, p in mem.points.items():
+        x, y = p[:, 0] - dx, p[:, 1] - dy
+        q = p.copy()
+        q[:, 0], q[:, 1] = c * x + s * y, -s * x + c * y
+        points[colour] = q
+    return replace(mem, points=points, odometer_m=mem.odometer_m + moved_m)
+
+
+def _broken(v_px: np.ndarray, geo: ScanGeometry) -> bool:
+    """Whether the rows a line was found in leave a gap of ``GAP_ROWS`` or more."""
+    if len(v_px) < 2:
+        return False
+    rows = geo.rows_f[::-1]  # ascending
+    idx = np.unique(np.searchsorted(rows, np.asarray(v_px, np.float64) - 0.5))
+    return bool(np.any(np.diff(idx) > GAP_ROWS))
+
+
+def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
+         geo: ScanGeometry) -> tuple[LineMemory, LaneObservation]:
+    """Remember this frame's line points and, for a dashed line, fit it together with the
+    remembered points in view; (new memory, the observation to drive on)."""
+    road = lane.road
+    if road is None:
+        return mem, lane
+    odo = mem.odometer_m
+    current: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for colour, line in (("yellow", road.left), ("white", road.right)):
+        if line is not None and line.points_m:
+            current[colour] = (np.asarray(line.points_m, np.float64), np.asarray(line.pixels_px, np.float64))
+    points = dict(mem.points)
+    dashed_until = dict(mem.dashed_until_m)
+    for colour in COLOURS:
+        old = points.get(colour)
+        if old is not None:
+            old = old[old[:, 2] >= odo - KEEP_M]
+            old = old[old[:, 0] >= geo.near_m]  # behind the view: no longer seen, no longer fitted
+        if colour in current:
+            pm, px = current[colour]
+            if _broken(px[:, 1], geo):
+                dashed_until[colour] = odo + DASHED_FOR_M
+            new = np.column_stack([pm, np.full(len(pm), odo)])
+            old = new if old is None else np.concatenate([old, new])
+        if old is not None:
+            points[colour] = old[-MAX_POINTS:]
+    mem = LineMemory(points, odo, dashed_until)
+    use = {c for c in COLOURS if mem.dashed(c) and len(points.get(c, ())) >= 2}
+    if not use:
+        return mem, lane
+    found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+    for colour in COLOURS:
+        if colour in use:
+            p = points[colour]
+            x, y = p[:, 0], p[:, 1]
+            u, v, ok = geo.model.ground_to_pixels(x, y)
+            inside = ok & (x >= geo.near_m) & (x <= geo.far_m) & (u >= 0) & (u <= lane.width_px - 1)
+            if np.count_nonzero(inside) >= 2:
+                order = np.argsort(x[inside], kind="stable")  # nearest first, as a frame's tracks
+                found[colour] = tuple(a[inside][order] for a in (x, y, u, v))  # type: ignore[assignment]
+        elif colour in current:
+            pm, px = current[colour]
+            found[colour] = (pm[:, 0], pm[:, 1], px[:, 0], px[:, 1])
+    if not found:
+        return mem, lane
+    filled = road_from_lines(found, cfg, geo, road.crossings_m)
+    return mem, replace(lane, found=filled.found, road=filled)
+
+
+def forget(mem: LineMemory) -> LineMemory:
+    """The memory after the robot left the lane it was on (a manoeuvre, a search)."""
+    return LineMemory(odometer_m=mem.odometer_m)
+
