@@ -45,6 +45,10 @@ GAP_ROWS = 2
 #: A line that was broken counts as dashed while the robot drives this far on (a dash and its
 #: gap are some 0.1 to 0.3 m: one frame may show a single dash without a gap).
 DASHED_FOR_M = 0.5
+#: The near fit of a dashed line spans this much (a solid line's spans
+#: :data:`~selfdrive.perception.road.NEAR_SPAN_M`, 0.2 m): a dash and its gap are up to 0.3 m,
+#: so 0.2 m may hold a single dash, which fixes neither a heading nor a curvature.
+DASHED_NEAR_SPAN_M = 0.4
 #: The two lines of the lane, by colour.
 COLOURS = ("yellow", "white")
 
@@ -139,7 +143,7 @@ def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
             found[colour] = (pm[:, 0], pm[:, 1], px[:, 0], px[:, 1])
     if not found:
         return mem, lane
-    filled = road_from_lines(found, cfg, geo, road.crossings_m)
+    filled = road_from_lines(found, cfg, geo, road.crossings_m, DASHED_NEAR_SPAN_M)
     return mem, replace(lane, found=filled.found, road=filled)
 
 

@@ -389,10 +389,12 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
 
 
 def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], lane: LaneConfig,
-                    geo: ScanGeometry, crossings: tuple[float, ...] = ()) -> RoadObservation:
+                    geo: ScanGeometry, crossings: tuple[float, ...] = (),
+                    near_span_m: float = NEAR_SPAN_M) -> RoadObservation:
     """The lane from the lines' points: ``found`` maps ``yellow`` and ``white`` to their
     ground x, ground y, image u and image v arrays (one frame's tracks, or those joined with
-    the points remembered from earlier frames, see :mod:`selfdrive.perception.line_track`)."""
+    the points remembered from earlier frames, see :mod:`selfdrive.perception.line_track`);
+    the near fit spans ``near_span_m``."""
     n_rows = len(geo.rows_px)
     lane_w = lane.width_m
     line_w = lane.line_width_m
@@ -406,7 +408,7 @@ def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, n
     def road(seen: LinesSeen, left: LineObservation | None, right: LineObservation | None, centre: PathFit,
              width: float, measured: bool, confidence: float, diverges: bool,
              near_lines: tuple[tuple[np.ndarray, np.ndarray, float], ...]) -> RoadObservation:
-        near_centre, at = near_fit(near_lines, near)
+        near_centre, at = near_fit(near_lines, near, near_span_m)
         return RoadObservation(seen, left, right, centre, width, measured, confidence, diverges, crossings,
                                range_m, geo.camera, near_centre, at)
 
@@ -437,9 +439,9 @@ def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 
 def near_fit(
-    lines: tuple[tuple[np.ndarray, np.ndarray, float], ...], near_m: float
+    lines: tuple[tuple[np.ndarray, np.ndarray, float], ...], near_m: float, span_m: float = NEAR_SPAN_M
 ) -> tuple[PathFit | None, float]:
-    """The lane centre fitted over the nearest ``NEAR_SPAN_M`` of the view only, and the
+    """The lane centre fitted over the nearest ``span_m`` of the view only, and the
     distance along the lane from beside the robot to the middle of that stretch: (fit or
     None, m).
 
@@ -451,12 +453,12 @@ def near_fit(
     the centre (in a bend the two lines' points in one image row lie at different places
     along the lane). A short arc is a noisy measure of curvature; the memory averages many.
     """
-    sel = [(x[x <= near_m + NEAR_SPAN_M], y[x <= near_m + NEAR_SPAN_M], off) for x, y, off in lines]
+    sel = [(x[x <= near_m + span_m], y[x <= near_m + span_m], off) for x, y, off in lines]
     sel = [t for t in sel if len(t[0]) >= MIN_POINTS]
     if not sel or sum(len(t[0]) for t in sel) < ARC_POINTS + 1:
         return None, 0.0
     xs = np.concatenate([t[0] for t in sel])
-    if float(xs.max() - xs.min()) < 0.5 * NEAR_SPAN_M:
+    if float(xs.max() - xs.min()) < 0.5 * span_m:
         return None, 0.0
     if len(sel) == 2:
         left, _, rl, rr = fit_concentric(sel[0][0], sel[0][1], sel[1][0], sel[1][1], None, ridge=0.0,
