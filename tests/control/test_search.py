@@ -151,3 +151,29 @@ def test_the_original_law_cannot_be_told_to_search():
 
 def test_the_default_config_searches():
     assert Config().search.enabled is None and Driver().law.searches  # type: ignore[attr-defined]
+
+
+def _turning(turned_deg: float) -> search.SearchState:
+    return search.SearchState(search.Phase.TURN, 0.0, 2.0, math.radians(turned_deg), 1.0)
+
+
+def test_a_found_lane_at_an_angle_is_turned_to_before_the_robot_drives():
+    step = search.seen(_turning(20.0), CFG, 2.2, 0.0, math.radians(-30.0))
+    assert step.cmd.vx_mps == 0.0 and step.cmd.wz_radps == -CFG.wz_radps
+    assert step.reason.startswith("line found: turning to the lane")
+    aligned = search.seen(step.state, CFG, 2.5, 0.0, math.radians(3.0))
+    assert aligned.cmd is None  # seen for 0.3 s and within 10 deg of the heading
+
+
+def test_a_line_that_would_take_the_robot_past_its_sweep_is_not_the_lane():
+    # 80 deg turned and the line a further 40 deg on: the lane seen back to front, or another road
+    step = search.seen(_turning(80.0), CFG, 2.2, 0.0, math.radians(40.0))
+    assert step.state.phase is search.Phase.TURN and step.cmd.wz_radps != 0.0
+
+
+def test_a_lane_that_flickers_while_the_robot_turns_to_it_is_still_turned_to():
+    step = search.seen(_turning(20.0), CFG, 2.2, 0.0, math.radians(30.0))
+    flicker = search.lost(step.state, CFG, 2.2 + DT, step.cmd.wz_radps, True)
+    assert flicker.cmd.wz_radps == step.cmd.wz_radps and flicker.state.phase is search.Phase.CONFIRM
+    gone = search.lost(flicker.state, CFG, 2.2 + search.GRACE_S + 2 * DT, step.cmd.wz_radps, True)
+    assert gone.state.phase is search.Phase.TURN

@@ -201,7 +201,11 @@ class GeometricLaw:
             state = replace(state, lines=lines)
         road = lane.road
         if state.search.active:
-            step = search.seen(state.search, self.cfg.search, t_s, state.wz_radps)
+            heading = None
+            if road is not None and road.centre is not None:
+                heading = road.centre.heading_at(road.range_m[0])
+            step = search.seen(state.search, self.cfg.search, t_s, state.wz_radps, heading,
+                               self.cfg.chassis.kind != "ackermann")
             if step.cmd is not None:
                 out = self._searching(replace(state, odometer_m=state.odometer_m + moved_m, t_s=t_s), step)
                 return out

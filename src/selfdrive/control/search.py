@@ -10,7 +10,9 @@ it then searches (``search:`` in the config):
    ``angle_deg`` on that side, and so on (an Ackermann chassis cannot turn on the spot: it
    waits, stopped);
 3. **confirm**: a lane seen for ``confirm_s`` without a break ends the search, and lane
-   keeping takes over; a lane that vanishes again sends the robot back to turning;
+   keeping takes over; a lane that vanishes again sends the robot back to turning. A robot
+   that can turn on the spot first turns until the lane runs within
+   :data:`ALIGN_DEG` of its heading (driving off at 45 degrees to the lane would cross it);
 4. **give up** after ``total_s`` from the stop without a confirmed lane: a held stop, with
    the reason in telemetry.
 
@@ -26,6 +28,14 @@ from enum import Enum
 
 from selfdrive.config import SearchConfig
 from selfdrive.types import STOP, Twist
+
+#: A found lane is driven once it runs within this angle of the robot's heading (the angle at
+#: which the law hands back after a right turn, too).
+ALIGN_DEG = 10.0
+#: A lane that drops out of view for up to this long while the robot turns to it (a line at
+#: the edge of the view, seen in every other frame) is still being turned to: six frames at
+#: 30 fps.
+GRACE_S = 0.2
 
 
 class Phase(Enum):
@@ -48,6 +58,7 @@ class SearchState:
     turned_rad: float = 0.0
     direction: float = 1.0
     seen_since_s: float | None = None
+    seen_last_s: float | None = None
 
     @property
     def active(self) -> bool:
@@ -77,8 +88,13 @@ def lost(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float
     since the previous step (it turned the robot by that times the time between them)."""
     dt = max(0.0, t_s - state.last_t_s)
     turned = state.turned_rad + wz_sent_radps * dt
-    state = replace(state, last_t_s=t_s, turned_rad=turned, seen_since_s=None)
     elapsed = t_s - state.since_s
+    if (state.phase is Phase.CONFIRM and state.seen_last_s is not None and t_s - state.seen_last_s <= GRACE_S
+            and elapsed < cfg.total_s):
+        # a flicker: keep turning to (or standing by) the lane just seen
+        return SearchStep(replace(state, last_t_s=t_s, turned_rad=turned), Twist(0.0, 0.0, wz_sent_radps),
+                          "line lost: a line in view, confirming")
+    state = replace(state, last_t_s=t_s, turned_rad=turned, seen_since_s=None)
     if state.phase is Phase.GAVE_UP or elapsed >= cfg.total_s:
         return _give_up(state, cfg)
     if elapsed < cfg.wait_s:
@@ -97,15 +113,28 @@ def lost(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float
                       f"line lost: searching, turning {side} ({math.degrees(turned):+.0f} deg)")
 
 
-def seen(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float) -> SearchStep:
-    """A frame with a lane during the search: stand still until it has been seen for
-    ``confirm_s``, then hand back (cmd None)."""
+def seen(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float,
+         lane_heading_rad: float | None = None, can_turn: bool = True) -> SearchStep:
+    """A frame with a lane during the search: stand still (or turn towards the lane, whose
+    heading relative to the robot is ``lane_heading_rad``) until it has been seen for
+    ``confirm_s`` and runs within ``ALIGN_DEG`` of the heading, then hand back (cmd None)."""
     if state.phase is Phase.GAVE_UP:
         return _give_up(state, cfg)
     dt = max(0.0, t_s - state.last_t_s)
     since = t_s if state.seen_since_s is None else state.seen_since_s
     state = replace(state, phase=Phase.CONFIRM, last_t_s=t_s, turned_rad=state.turned_rad + wz_sent_radps * dt,
-                    seen_since_s=since)
+                    seen_since_s=since, seen_last_s=t_s)
+    if t_s - state.since_s >= cfg.total_s:
+        return _give_up(state, cfg)
+    if (can_turn and lane_heading_rad is not None
+            and abs(state.turned_rad + lane_heading_rad) > math.radians(cfg.angle_deg)):
+        # a line that runs this far from where the search began is not the lane it lost (seen
+        # across, it is another road; seen back to front, the lane driven backwards): sweep on
+        return lost(replace(state, phase=Phase.TURN, seen_last_s=None), cfg, t_s, 0.0, can_turn)
+    if can_turn and lane_heading_rad is not None and abs(lane_heading_rad) > math.radians(ALIGN_DEG):
+        way = 1.0 if lane_heading_rad > 0 else -1.0
+        return SearchStep(state, Twist(0.0, 0.0, way * cfg.wz_radps),
+                          f"line found: turning to the lane ({math.degrees(lane_heading_rad):+.0f} deg)")
     if t_s - since >= cfg.confirm_s:
         return SearchStep(SearchState(), None,
                           f"line found again after {t_s - state.since_s:.1f} s "
