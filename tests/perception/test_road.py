@@ -270,3 +270,22 @@ def test_centre_for_width_recomputes_the_centre_from_the_one_line():
     obs = RoadObservation(LinesSeen.LEFT, LineObservation("yellow", ((0.4, 0.2),), ((0, 0),), line, 0.0), None,
                           line.offset(-0.2), 0.4, False, 0.7)
     assert obs.centre_for_width(0.36).lateral_at(0.0) == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize("far_m", [1.0, 0.6])
+def test_a_wide_low_camera_scans_from_its_nearest_visible_ground_to_the_configured_look_ahead(far_m):
+    cam = CameraConfig(hfov_deg=91.0, height_m=0.11, pitch_deg=19.0)
+    lane = dataclasses.replace(LANE, width_m=0.22, scan_far_m=far_m)
+    geo = scan_geometry(cam, lane, 640, 480)
+    # the bottom row's ground: 0.11 m below a ray 19 + 37.4 deg down (half of the 74.7 deg
+    # vertical view of a 91 deg 4:3 camera), 0.10 m ahead of the robot's centre
+    vfov_half = math.atan(math.tan(math.radians(91.0 / 2)) * 480 / 640)
+    near = 0.10 + 0.11 / math.tan(math.radians(19.0) + vfov_half)
+    assert geo.near_m == pytest.approx(near, abs=0.003)
+    assert geo.far_m == pytest.approx(far_m)
+    assert geo.rows_px[0] == 479
+    # the rows lie evenly on the ground between the two (to a row's rounding)
+    x, _, ok = geo.model.pixels_to_ground(np.full(len(geo.rows_f), 320.0), geo.rows_f)
+    assert ok.all() and x[-1] == pytest.approx(far_m, abs=0.03)
+    steps = np.diff(x)
+    assert np.all(steps > 0) and steps.max() < 2.0 * (far_m - near) / (lane.scan_rows - 1)
