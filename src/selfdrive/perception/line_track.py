@@ -9,8 +9,9 @@ since (the distance and the turn the commands gave: dead reckoning over a few te
 centimetres, whose error is a few millimetres), and forgotten once the robot has driven
 :data:`KEEP_M` since they were seen or they have left the view.
 
-A line whose points in this frame leave a gap of :data:`GAP_ROWS` rows or more between
-its nearest and farthest point is broken (a solid line is found in every row it crosses);
+A line whose points in this frame leave two gaps of :data:`GAP_ROWS` rows or more, with
+the line inside the image on both sides of each, is broken (a solid line is found in every
+row it crosses, except where it leaves the image or a run is lost);
 it counts as dashed while the robot drives :data:`DASHED_FOR_M` from then. A dashed line
 is fitted on this frame's points together with the remembered ones that lie inside the
 view, so the nearest stretch has points even when a gap lies over it. A solid line is
@@ -42,6 +43,12 @@ MAX_POINTS = 600
 #: A line missing from this many consecutive rows between points of it is broken (a solid
 #: line misses one row now and then in noise, hardly ever two).
 GAP_ROWS = 2
+#: ... at least this many times in one frame (a dashed line in view shows two gaps or more;
+#: a solid one that left a gap where a run was lost rarely shows two) ...
+MIN_GAPS = 2
+#: ... with the line at least this fraction of the image width from its sides on both ends
+#: of each gap (a solid line is cut where it runs out of the image).
+EDGE_FRAC = 0.03
 #: A line that was broken counts as dashed while the robot drives this far on (a dash and its
 #: gap are some 0.1 to 0.3 m: one frame may show a single dash without a gap).
 DASHED_FOR_M = 0.5
@@ -88,13 +95,20 @@ def move(mem: LineMemory, moved_m: float, turned_rad: float) -> LineMemory:
     return replace(mem, points=points, odometer_m=mem.odometer_m + moved_m)
 
 
-def _broken(v_px: np.ndarray, geo: ScanGeometry) -> bool:
-    """Whether the rows a line was found in leave a gap of ``GAP_ROWS`` or more."""
-    if len(v_px) < 2:
+def _broken(px: np.ndarray, geo: ScanGeometry, width_px: int) -> bool:
+    """Whether a line's points (image u, v) leave at least :data:`MIN_GAPS` gaps of
+    ``GAP_ROWS`` rows or more where the line, drawn straight across the gap, stays inside the
+    image (a solid line leaves gaps too, where it runs out of the image's side)."""
+    if len(px) < 3:
         return False
     rows = geo.rows_f[::-1]  # ascending
-    idx = np.unique(np.searchsorted(rows, np.asarray(v_px, np.float64) - 0.5))
-    return bool(np.any(np.diff(idx) > GAP_ROWS))
+    idx = np.searchsorted(rows, px[:, 1] - 0.5)
+    order = np.argsort(idx, kind="stable")
+    idx, u = idx[order], px[order, 0]
+    gaps = np.flatnonzero(np.diff(idx) > GAP_ROWS)
+    margin = EDGE_FRAC * width_px
+    inside = [(margin <= u[g] <= width_px - margin) and (margin <= u[g + 1] <= width_px - margin) for g in gaps]
+    return sum(inside) >= MIN_GAPS
 
 
 def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
@@ -118,7 +132,7 @@ def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
             old = old[old[:, 0] >= geo.near_m]  # behind the view: no longer seen, no longer fitted
         if colour in current:
             pm, px = current[colour]
-            if _broken(px[:, 1], geo):
+            if _broken(px, geo, lane.width_px):
                 dashed_until[colour] = odo + DASHED_FOR_M
             new = np.column_stack([pm, np.full(len(pm), odo)])
             old = new if old is None else np.concatenate([old, new])
