@@ -177,3 +177,13 @@ def test_a_lane_that_flickers_while_the_robot_turns_to_it_is_still_turned_to():
     assert flicker.cmd.wz_radps == step.cmd.wz_radps and flicker.state.phase is search.Phase.CONFIRM
     gone = search.lost(flicker.state, CFG, 2.2 + search.GRACE_S + 2 * DT, step.cmd.wz_radps, True)
     assert gone.state.phase is search.Phase.TURN
+
+
+def test_turning_to_the_lane_ends_when_it_seems_to_lie_the_other_way():
+    # in a tight curve the lane's heading jumps with the lines in view: no turning back and forth
+    step = search.seen(_turning(-20.0), CFG, 2.2, 0.0, math.radians(-35.0))
+    assert step.cmd.wz_radps < 0.0
+    step = search.seen(step.state, CFG, 2.2 + DT, step.cmd.wz_radps, math.radians(45.0))
+    assert step.cmd is not None and step.cmd.is_zero()  # standing, confirming
+    done = search.seen(step.state, CFG, 2.4, 0.0, math.radians(45.0))
+    assert done.cmd is None

@@ -12,7 +12,8 @@ it then searches (``search:`` in the config):
 3. **confirm**: a lane seen for ``confirm_s`` without a break ends the search, and lane
    keeping takes over; a lane that vanishes again sends the robot back to turning. A robot
    that can turn on the spot first turns until the lane runs within
-   :data:`ALIGN_DEG` of its heading (driving off at 45 degrees to the lane would cross it);
+   :data:`ALIGN_DEG` of its heading, or seems to lie the other way (driving off at 45
+   degrees to the lane would cross it);
 4. **give up** after ``total_s`` from the stop without a confirmed lane: a held stop, with
    the reason in telemetry.
 
@@ -59,6 +60,8 @@ class SearchState:
     direction: float = 1.0
     seen_since_s: float | None = None
     seen_last_s: float | None = None
+    #: The way the robot turns to a found lane (+1 left, -1 right; 0: not turning to one).
+    align_dir: float = 0.0
 
     @property
     def active(self) -> bool:
@@ -94,7 +97,7 @@ def lost(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float
         # a flicker: keep turning to (or standing by) the lane just seen
         return SearchStep(replace(state, last_t_s=t_s, turned_rad=turned), Twist(0.0, 0.0, wz_sent_radps),
                           "line lost: a line in view, confirming")
-    state = replace(state, last_t_s=t_s, turned_rad=turned, seen_since_s=None)
+    state = replace(state, last_t_s=t_s, turned_rad=turned, seen_since_s=None, align_dir=0.0)
     if state.phase is Phase.GAVE_UP or elapsed >= cfg.total_s:
         return _give_up(state, cfg)
     if elapsed < cfg.wait_s:
@@ -133,8 +136,11 @@ def seen(state: SearchState, cfg: SearchConfig, t_s: float, wz_sent_radps: float
         return lost(replace(state, phase=Phase.TURN, seen_last_s=None), cfg, t_s, 0.0, can_turn)
     if can_turn and lane_heading_rad is not None and abs(lane_heading_rad) > math.radians(ALIGN_DEG):
         way = 1.0 if lane_heading_rad > 0 else -1.0
-        return SearchStep(state, Twist(0.0, 0.0, way * cfg.wz_radps),
-                          f"line found: turning to the lane ({math.degrees(lane_heading_rad):+.0f} deg)")
+        # once the lane seems to lie the other way, the turn has crossed it (in a tight curve
+        # the lane's heading depends on which of its lines are seen): lane keeping takes over
+        if state.align_dir in (0.0, way):
+            return SearchStep(replace(state, align_dir=way), Twist(0.0, 0.0, way * cfg.wz_radps),
+                              f"line found: turning to the lane ({math.degrees(lane_heading_rad):+.0f} deg)")
     if t_s - since >= cfg.confirm_s:
         return SearchStep(SearchState(), None,
                           f"line found again after {t_s - state.since_s:.1f} s "
