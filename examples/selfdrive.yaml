@@ -36,7 +36,7 @@ steering:
   law: geometric                # geometric (below) or original (the JetAuto program's pixel PID)
   # geometric: both lines go onto the ground with the camera model; the robot pursues the lane
   # centre, with the curvature it remembers seeing fed forward (exact on straights and arcs)
-  lookahead_m: 0.35             # the pursued point's distance (the default camera sees from 0.31 m)
+  lookahead_m: null             # the pursued point's distance; null: 4 cm past the nearest ground seen (0.35 m here)
   lane_offset_m: 0.0            # drive this far left of the lane centre
   # original: a PID on the line's x in the image, and a fixed turn when it sweeps right
   measure: max_x                # the largest strip centre (the original), or: centroid

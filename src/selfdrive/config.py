@@ -196,10 +196,12 @@ class SteeringConfig:
     """
 
     law: str = "geometric"
-    #: Geometric law: the pursued point's distance from the robot's centre. The default
-    #: camera's nearest ground is 0.31 m ahead; a look-ahead shorter than what the camera
-    #: sees is lengthened to it.
-    lookahead_m: float = field(default=0.35, metadata=_rng(0.05, 5.0))
+    #: Geometric law: the pursued point's distance from the robot's centre; None (the
+    #: default) puts it ``LOOKAHEAD_PAST_NEAR_M`` (4 cm) beyond the nearest ground the camera
+    #: sees: 0.35 m for the default camera (which sees from 0.31 m), 0.21 m for a wide, low
+    #: one (from 0.17 m), so a tight curve is pursued as closely as the camera allows. A
+    #: look-ahead shorter than what the camera sees is lengthened to it.
+    lookahead_m: float | None = field(default=None, metadata=_rng(0.05, 5.0))
     #: Geometric law: drive this far left of the lane centre (negative: right).
     lane_offset_m: float = field(default=0.0, metadata=_rng(-1.0, 1.0))
     #: Which lane measurement the PID acts on: ``max_x`` (the original) or ``centroid``.

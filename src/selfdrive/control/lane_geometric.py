@@ -64,6 +64,10 @@ TRAIL_BEHIND_M = 0.1
 TRAIL_MAX = 240
 #: Step of the integration of the remembered path (metres along it).
 PROFILE_STEP_M = 0.01
+#: The default look-ahead lies this far beyond the nearest ground the camera sees: as short
+#: as the view allows (pure pursuit follows a curve the closer, the shorter its look-ahead),
+#: with the pursued point among the near fit's points rather than at their end.
+LOOKAHEAD_PAST_NEAR_M = 0.04
 #: A right turn hands back once the lane ahead runs within this angle of the robot's heading
 #: (the turn's last few degrees are then driven by lane keeping).
 REACQUIRE_HEADING_DEG = 10.0
@@ -219,7 +223,7 @@ class GeometricLaw:
                              "lane keeping: no road observation (perceive with Driver.perceive)")
         if path is None:
             return LawOutput(replace(state, t_s=t_s), Twist(speed_mps, 0.0, 0.0), "lane keeping: no centre path")
-        reach = max(st.lookahead_m, road.range_m[0])
+        reach = self.reach_m(road.range_m[0])
         # the pursued point is measured on the fit of the nearest stretch: the whole view's
         # fit bends it towards a curve far ahead
         near = self.near_centre(state, lane)
@@ -237,6 +241,12 @@ class GeometricLaw:
         return LawOutput(state, Twist(v, 0.0, wz), f"lane keeping ({road.seen.value})",
                          measurement=p.kappa_1pm, target_m=p.target_m,
                          speed_cap_mps=cap if v < speed_mps - 1e-9 else None)
+
+    def reach_m(self, near_m: float) -> float:
+        """The look-ahead for a camera whose nearest ground is ``near_m`` ahead: the configured
+        one (at least ``near_m``), or ``LOOKAHEAD_PAST_NEAR_M`` beyond ``near_m``."""
+        la = self.cfg.steering.lookahead_m
+        return near_m + LOOKAHEAD_PAST_NEAR_M if la is None else max(la, near_m)
 
     def pursue(self, state: GeometricState, path: PathFit, reach_m: float) -> Pursuit:
         """The curvature to command for centre path ``path`` and the remembered curvatures."""
@@ -327,7 +337,7 @@ class GeometricLaw:
         road = lane.road
         if road is None or road.left is None or road.centre is None:
             return False
-        reach = max(self.cfg.steering.lookahead_m, road.range_m[0])
+        reach = self.reach_m(road.range_m[0])
         target = road.centre.point_at_range(reach)
         if target is None:
             return False

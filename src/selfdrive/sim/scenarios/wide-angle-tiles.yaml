@@ -25,11 +25,6 @@ world:
     - {straight: 0.3}
     - {arc: {radius_m: 0.2, angle_deg: 90}}
 camera: {hfov_deg: 91, height_m: 0.11, pitch_deg: 19}
-known_failure: >
-  60 s and 8.3 m without stopping and a median lateral error of 6 mm, but a p95 of 7 cm and
-  one departure: in the R 0.2 m right curve the dashed outer line runs across the camera's
-  rows and is found in few of them (road perception scans rows only), the robot runs wide,
-  stops and finds the line again by searching.
 config:
   camera: {hfov_deg: 91, height_m: 0.11, pitch_deg: 19}
   lane: {width_m: 0.22}
