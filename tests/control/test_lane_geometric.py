@@ -199,3 +199,11 @@ def test_without_any_memory_the_robot_coasts_line_lost_s_then_stops():
     out = LAW.lost(GeometricState(), 0.005, 0.2, 0.15, Twist(0.15, 0.0, -0.2))
     assert out.reason == "line lost: coasting" and out.cmd.wz_radps == -0.2
     assert LAW.lost(GeometricState(), 0.005, 0.6, 0.15, Twist(0.15, 0.0, -0.2)).cmd.is_zero()
+
+
+@pytest.mark.parametrize(("configured", "near_m", "reach_m"), [
+    (None, 0.3069, 0.3469), (None, 0.1735, 0.2135), (0.5, 0.3069, 0.5), (0.1, 0.3069, 0.3069),
+])
+def test_the_look_ahead_follows_the_camera_unless_configured(configured, near_m, reach_m):
+    law = GeometricLaw(config_from_dict({"steering": {"lookahead_m": configured}}))
+    assert law.reach_m(near_m) == pytest.approx(reach_m)
