@@ -4,7 +4,8 @@ drives, and the closed-loop numbers stay what they were before the run loops bec
 The pinned numbers are those ``selfdrive sim --detector oracle`` printed before that change
 (rounded as report.json rounds them). Change them only with a change that is meant to change
 how the robot drives, and say so in its commit. (Re-pinned when the geometric lane law came to
-follow the lane's centre from both lines, with remembered curvature.)
+follow the lane's centre from both lines, with remembered curvature; and when the default
+look-ahead came to follow the camera, 4 cm past its nearest ground: 0.347 m instead of 0.35.)
 """
 
 from __future__ import annotations
@@ -25,11 +26,11 @@ PINNED = {
         "frames": 324, "ended_by": "parked",
         "metrics": {"rms_lateral_error_m": 0.0002, "max_lateral_error_m": 0.0004, "distance_m": 1.12},
         "events": [(5.8, "park_start"), (9.767, "parked")],
-        "park": {"inside": True, "lateral_error_m": -0.0001, "longitudinal_error_m": 0.0063, "heading_error_deg": 0.06},
+        "park": {"inside": True, "lateral_error_m": -0.0, "longitudinal_error_m": 0.0064, "heading_error_deg": 0.09},
     },
     "traffic-light": {
         "frames": 664, "ended_by": "reached the end",
-        "metrics": {"rms_lateral_error_m": 0.0013, "max_lateral_error_m": 0.0033, "rms_heading_error_deg": 0.4,
+        "metrics": {"rms_lateral_error_m": 0.0014, "max_lateral_error_m": 0.0037, "rms_heading_error_deg": 0.4,
                     "distance_m": 2.303, "stop_before_line_m": 0.222},
         "events": [(5.433, "crosswalk_slow"), (5.467, "red_stop"), (10.033, "green_go"), (16.567, "crosswalk_done")],
         "park": None,
