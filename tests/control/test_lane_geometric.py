@@ -174,7 +174,7 @@ def test_the_driver_perceives_through_its_law():
 
 
 def test_without_a_lane_the_robot_drives_on_as_far_as_it_saw_the_lane_then_stops():
-    driver = Driver(CFG)
+    driver = Driver(config_from_dict({"search": {"enabled": False}}))
     state = driver.initial_state(0.0)
     t, seen = 0.0, road_obs(arc_through_robot(2.0), near=arc_through_robot(2.0))
     for _ in range(10):
@@ -199,3 +199,11 @@ def test_without_any_memory_the_robot_coasts_line_lost_s_then_stops():
     out = LAW.lost(GeometricState(), 0.005, 0.2, 0.15, Twist(0.15, 0.0, -0.2))
     assert out.reason == "line lost: coasting" and out.cmd.wz_radps == -0.2
     assert LAW.lost(GeometricState(), 0.005, 0.6, 0.15, Twist(0.15, 0.0, -0.2)).cmd.is_zero()
+
+
+@pytest.mark.parametrize(("configured", "near_m", "reach_m"), [
+    (None, 0.3069, 0.3469), (None, 0.1735, 0.2135), (0.5, 0.3069, 0.5), (0.1, 0.3069, 0.3069),
+])
+def test_the_look_ahead_follows_the_camera_unless_configured(configured, near_m, reach_m):
+    law = GeometricLaw(config_from_dict({"steering": {"lookahead_m": configured}}))
+    assert law.reach_m(near_m) == pytest.approx(reach_m)

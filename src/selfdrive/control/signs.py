@@ -54,6 +54,8 @@ class Cause(enum.Enum):
     RIGHT_TURN_TIMEOUT = "right_turn_timeout"
     PARK_SIGN = "park_sign"
     PARKED = "parked"
+    #: the lane law gave up finding a lost line (a held stop)
+    LINE_LOST = "line_lost"
     OPERATOR = "operator"
     CAMERA_GAP = "camera_gap"
     FAULT = "fault"
