@@ -5,7 +5,8 @@ detector's pre- and postprocessing were made faster.
 The pinned values are what ``selfdrive sim --no-video`` reported before those changes (metrics
 rounded as report.json rounds them; the command stream hashed at telemetry's rounding). Change
 them only with a change that is meant to change the driving, say so in its commit, and print
-the new ones with ``python tests/sim/test_driving_pinned.py``.
+the new ones with ``python tests/sim/test_driving_pinned.py``. (Re-pinned when the sign reactions
+came to act on the ground, issue 11, with issue 16's speed cap and look-ahead.)
 """
 
 from __future__ import annotations
@@ -20,32 +21,64 @@ from selfdrive.sim.runner import run_scenario
 from selfdrive.sim.scenario import load_scenario
 from selfdrive.types import CLASS_NAMES
 
-PINNED = {
-    "oracle": {
-        "frames": 1522, "ended_by": "parked", "success": True,
-        "metrics": {"crosswalk_speed_mps": {"mean": 0.1, "max": 0.1}, "distance_m": 6.019, "lane_departures": 0,
-                    "max_lateral_error_m": 0.0078, "red_light_violations": 0, "right_turn_taken": True,
-                    "rms_heading_error_deg": 0.52, "rms_lateral_error_m": 0.0026, "stop_before_line_m": 0.222,
-                    "survival_time_s": 50.73, "time_out_of_lane_s": 0.0},
-        "events": [[7.433, "crosswalk_slow"], [7.467, "red_stop"], [12.533, "green_go"],
-                   [19.033, "crosswalk_done"], [35.467, "right_turn"], [38.9, "right_turn_done"],
-                   [45.733, "park_start"], [49.7, "parked"]],
-        "park": {"inside": True, "lateral_error_m": 0.0009, "longitudinal_error_m": 0.0054, "heading_error_deg": 0.15},
-        "commands_sha256": "e5b0eb98009a3a6ee3c0f23b829ddfccbe94217b8f804921fcf2157e05057e2d",
-    },
-    "model": {
-        "frames": 1524, "ended_by": "parked", "success": True,
-        "metrics": {"crosswalk_speed_mps": {"mean": 0.1, "max": 0.1}, "distance_m": 6.024, "lane_departures": 0,
-                    "max_lateral_error_m": 0.0123, "red_light_violations": 0, "right_turn_taken": True,
-                    "rms_heading_error_deg": 0.62, "rms_lateral_error_m": 0.0038, "stop_before_line_m": 0.222,
-                    "survival_time_s": 50.8, "time_out_of_lane_s": 0.0},
-        "events": [[7.433, "crosswalk_slow"], [7.467, "red_stop"], [12.533, "green_go"],
-                   [19.033, "crosswalk_done"], [35.5, "right_turn"], [38.9, "right_turn_done"],
-                   [45.8, "park_start"], [49.767, "parked"]],
-        "park": {"inside": True, "lateral_error_m": -0.001, "longitudinal_error_m": 0.0096, "heading_error_deg": -0.23},
-        "commands_sha256": "ad099e94a79ab044f931d9f6acb52724796217bc468ff21fed617b0021255263",
-    },
-}
+PINNED = {'oracle': {'frames': 1588,
+            'ended_by': 'parked',
+            'success': True,
+            'metrics': {'rms_lateral_error_m': 0.0062,
+                        'max_lateral_error_m': 0.0243,
+                        'median_lateral_error_m': 0.0011,
+                        'p95_lateral_error_m': 0.0184,
+                        'rms_heading_error_deg': 1.18,
+                        'lane_departures': 0,
+                        'time_out_of_lane_s': 0.0,
+                        'distance_m': 6.019,
+                        'survival_time_s': 52.93,
+                        'red_light_violations': 0,
+                        'stop_before_line_m': 0.198,
+                        'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
+                        'right_turn_taken': True},
+            'events': [[5.667, 'crosswalk_slow'],
+                       [6.767, 'red_stop'],
+                       [12.767, 'green_go'],
+                       [19.433, 'crosswalk_done'],
+                       [35.667, 'right_turn'],
+                       [38.6, 'right_turn_done'],
+                       [46.9, 'park_start'],
+                       [51.9, 'parked']],
+            'park': {'inside': True,
+                     'lateral_error_m': 0.0024,
+                     'longitudinal_error_m': 0.0053,
+                     'heading_error_deg': 0.04},
+            'commands_sha256': '320be96a664bdc8aaa290c0c78fc2bbe3b2bad54d716cdb95fdcb839d16ffb06'},
+ 'model': {'frames': 1588,
+           'ended_by': 'parked',
+           'success': True,
+           'metrics': {'rms_lateral_error_m': 0.0053,
+                       'max_lateral_error_m': 0.0209,
+                       'median_lateral_error_m': 0.0011,
+                       'p95_lateral_error_m': 0.0158,
+                       'rms_heading_error_deg': 1.22,
+                       'lane_departures': 0,
+                       'time_out_of_lane_s': 0.0,
+                       'distance_m': 6.019,
+                       'survival_time_s': 52.93,
+                       'red_light_violations': 0,
+                       'stop_before_line_m': 0.198,
+                       'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
+                       'right_turn_taken': True},
+           'events': [[5.667, 'crosswalk_slow'],
+                      [6.767, 'red_stop'],
+                      [12.767, 'green_go'],
+                      [19.567, 'crosswalk_done'],
+                      [35.733, 'right_turn'],
+                      [38.567, 'right_turn_done'],
+                      [46.933, 'park_start'],
+                      [51.9, 'parked']],
+           'park': {'inside': True,
+                    'lateral_error_m': 0.0024,
+                    'longitudinal_error_m': 0.0054,
+                    'heading_error_deg': 0.03},
+           'commands_sha256': 'e5799b2561da26c62d18fac858cb78cb369e5b81b62784ac00883e34b8b42d99'}}
 
 
 def drive(kind: str) -> dict:

@@ -23,16 +23,16 @@ from selfdrive.sim.scenario import load_scenario
 
 PINNED = {
     "parking": {
-        "frames": 324, "ended_by": "parked",
+        "frames": 385, "ended_by": "parked",
         "metrics": {"rms_lateral_error_m": 0.0002, "max_lateral_error_m": 0.0004, "distance_m": 1.12},
-        "events": [(5.8, "park_start"), (9.767, "parked")],
-        "park": {"inside": True, "lateral_error_m": -0.0, "longitudinal_error_m": 0.0064, "heading_error_deg": 0.09},
+        "events": [(6.8, "park_start"), (11.8, "parked")],
+        "park": {"inside": True, "lateral_error_m": 0.0029, "longitudinal_error_m": 0.0059, "heading_error_deg": -0.06},
     },
     "traffic-light": {
-        "frames": 664, "ended_by": "reached the end",
-        "metrics": {"rms_lateral_error_m": 0.0014, "max_lateral_error_m": 0.0037, "rms_heading_error_deg": 0.4,
-                    "distance_m": 2.303, "stop_before_line_m": 0.222},
-        "events": [(5.433, "crosswalk_slow"), (5.467, "red_stop"), (10.033, "green_go"), (16.567, "crosswalk_done")],
+        "frames": 667, "ended_by": "reached the end",
+        "metrics": {"rms_lateral_error_m": 0.0014, "max_lateral_error_m": 0.0037, "rms_heading_error_deg": 0.38,
+                    "distance_m": 2.302, "stop_before_line_m": 0.197},
+        "events": [(3.667, "crosswalk_slow"), (3.667, "red_stop"), (10.267, "green_go"), (16.9, "crosswalk_done")],
         "park": None,
     },
 }
