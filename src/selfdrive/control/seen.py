@@ -152,11 +152,13 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
                 marks = lm.observe(marks, "corner", [(x, y, corner.inner_radius_m)], t_s, sc.cue_gate_m)
 
     slot = lane.slot
-    # only a slot seen with both its short sides is placed along the road by what was seen
-    # (with one, its centre leans on the nominal length)
-    if slot is not None and slot.length_measured:
+    # a slot seen with both its short sides is placed along the road by what was seen; with
+    # one, its centre leans on the nominal length (within a centimetre or two): kept apart, and
+    # used only when the slot is never seen whole
+    if slot is not None:
         x, y = odom.to_odom(slot.x_m, slot.y_m)
-        marks = lm.observe(marks, "slot", [(x, y, odom.yaw_rad + slot.yaw_rad)], t_s, sc.cue_gate_m)
+        kind = "slot" if slot.length_measured else "slot_part"
+        marks = lm.observe(marks, kind, [(x, y, odom.yaw_rad + slot.yaw_rad)], t_s, sc.cue_gate_m)
 
     def keep(m: Landmark) -> bool:
         if t_s - m.last_t_s <= sc.cue_forget_s:
@@ -241,8 +243,8 @@ def park_target(sign: Landmark, odom: Odom, lane: LaneObservation, cfg: Config) 
 def slot_target(st: SeenState, cfg: Config, estimate: tuple[float, float, float] | None
                 ) -> tuple[float, float, float] | None:
     """The painted slot's centre and heading (odometry) where it was seen and confirmed near the
-    sign's estimate, else that estimate."""
-    slot = confirmed(st, cfg, "slot")
+    sign's estimate (seen whole if it ever was, else partly), else that estimate."""
+    slot = confirmed(st, cfg, "slot") or confirmed(st, cfg, "slot_part")
     if slot is None or estimate is None:
         return estimate
     x, y = slot.position
