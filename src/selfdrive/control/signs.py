@@ -1,6 +1,11 @@
 """The sign and light state machine: which mode the robot is in, debounced in seconds.
 
-Modes and what moves between them (every change is reported as a :class:`Transition`):
+The modes, the :class:`Cause` of every change (a :class:`Transition`) and the JetAuto
+program's cues on pixels (``signs.reactions: original``), described below. The reactions on
+the ground (``seen``, the default with the geometric law) move between the same modes on
+landmarks instead: see control/seen.py.
+
+Modes and what moves between them in the original reactions:
 
 - ``LANE``: follow the line at cruise speed.
 - ``SLOW``: a crosswalk came close (its box centre in the near band for
