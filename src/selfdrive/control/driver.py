@@ -185,9 +185,7 @@ class Driver:
         transitions: list[Transition] = []
 
         # distance and turn covered since the last step, from the command that was in force
-        dt = 0.0 if state.last_t_s is None else max(0.0, t_s - state.last_t_s)
-        dt = min(dt, cfg.steering.stale_s)
-        moved_m = math.hypot(state.last_cmd.vx_mps, state.last_cmd.vy_mps) * dt
+        dt, moved_m = self._since_last(state, t_s)
         turned = abs(state.last_cmd.wz_radps) * dt
 
         cues = None
@@ -314,6 +312,13 @@ class Driver:
             state.mode, tuple(transitions), reason, out.pid, cues, out.measurement, out.target_m, out.speed_cap_mps
         )
 
+    def _since_last(self, state: DriveState, t_s: float) -> tuple[float, float]:
+        """Time since the last step (at most ``steering.stale_s``) and the distance the command
+        in force covered in it."""
+        dt = 0.0 if state.last_t_s is None else max(0.0, t_s - state.last_t_s)
+        dt = min(dt, self.cfg.steering.stale_s)
+        return dt, math.hypot(state.last_cmd.vx_mps, state.last_cmd.vy_mps) * dt
+
     def _step_seen(
         self,
         state: DriveState,
@@ -328,9 +333,7 @@ class Driver:
         transitions: list[Transition] = []
         events: list[CueEvent] = []
 
-        dt = 0.0 if state.last_t_s is None else max(0.0, t_s - state.last_t_s)
-        dt = min(dt, cfg.steering.stale_s)
-        moved_m = math.hypot(state.last_cmd.vx_mps, state.last_cmd.vy_mps) * dt
+        dt, moved_m = self._since_last(state, t_s)
         ss = state.seen
         ss = dataclasses.replace(ss, odom=ss.odom.advance(state.last_cmd, dt), odometer_m=ss.odometer_m + moved_m)
 
