@@ -9,14 +9,27 @@ of a light named by its lit lamp, the zebra of a crosswalk) in YOLO format, one
 ``class cx cy w h`` line (normalised to the image) per object, class indices in
 :data:`selfdrive.types.CLASS_NAMES` order.
 
+Three kinds of world: the default full-mission track (``mission_fraction``); mission worlds
+of :func:`selfdrive.sim.generate.generate_world` (``generated_fraction``), seen from along the
+lane centre a driving robot keeps, before their signs, lights and crosswalks and around the
+ends of their curves; and random tracks (the rest). Generated worlds are where a sign stands
+just after a curve and first comes into view cut by the image's right edge, big and close,
+never whole: a view the random tracks rarely give. Their seeds are
+``GENERATED_SEED_BASE + 1000 * seed + k`` (from 100000 up), so no evaluation suite's
+worlds (``selfdrive suite --generate N --seed S`` draws 32-bit hashes of S and the index)
+and no held-out set's worlds are trained on.
+
 Domain randomisation, per world: the route, which objects stand where (side of the road,
 distance from it, turned by up to 25 degrees, sign size, pole height) and the camera
 (height, pitch, field of view); per view: the robot's place and heading (0.3-2 m from the
 object it looks at, or anywhere on the default mission track), the light phase, shadows,
 the background above and around the mat, distractor shapes and look-alike signs (arrows
 pointing left or down, plain discs), partial occlusion of labelled objects, gain, colour
-cast, blur, motion blur, noise and JPEG quality. Objects less than ``min_visible`` inside
-the image or hidden by a nearer object are left unlabelled; they are rare and ambiguous.
+cast, blur, motion blur, noise and JPEG quality. Signs less than ``min_visible`` inside the
+image (lights: ``min_visible_light``) or hidden by a nearer object are left unlabelled.
+Signs are labelled down to a fifth in view: when driving, a sign beside a curve's exit is
+first seen that way, and the robot must know it then; a light's lit lamp may be the part
+out of view, so lights keep the stricter rule.
 
 Needs no torch. The same seed writes the same set.
 """
@@ -34,8 +47,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from selfdrive.errors import ConfigError
 from selfdrive.sim import textures
 from selfdrive.sim.camera import CameraSpec
+from selfdrive.sim.generate import generate_world
 from selfdrive.sim.oracle import OracleDetector
 from selfdrive.sim.render import (
     NEAR_M,
@@ -47,25 +62,34 @@ from selfdrive.sim.render import (
     faces_camera,
     upright_quads,
 )
-from selfdrive.sim.world import Crosswalk, Pose2D, Sign, TrafficLight, World
+from selfdrive.sim.world import Arc, Crosswalk, Pose2D, Sign, TrafficLight, World
 from selfdrive.sim.world import default_full_mission_spec as mission_spec
 from selfdrive.types import CLASS_NAMES
 
 WIDTH_PX, HEIGHT_PX = 640, 480
 #: Objects farther than this from the camera are not labelled (they are a few pixels big).
 LABEL_RANGE_M = 5.0
+#: Generated mission worlds of a set with seed ``seed`` have the world seeds
+#: ``GENERATED_SEED_BASE + 1000 * seed + k``, k = 0, 1, ...
+GENERATED_SEED_BASE = 100_000
 
 
 @dataclass(frozen=True, slots=True)
 class DatasetConfig:
     """What a generated set holds: ``count`` images from seed ``seed``; ``mission_fraction`` of
-    them on the default mission track, the rest on random worlds of ``views_per_world`` views."""
+    them on the default mission track, ``generated_fraction`` on generated mission worlds of
+    ``generated_views_per_world`` views each, the rest on random worlds of ``views_per_world``
+    views. A sign is labelled when at least ``min_visible`` of its face is in the image, a
+    light when ``min_visible_light`` of its housing is."""
 
     count: int = 5000
     seed: int = 1
-    mission_fraction: float = 0.3
+    mission_fraction: float = 0.25
     views_per_world: int = 40
-    min_visible: float = 0.3
+    generated_fraction: float = 0.25
+    generated_views_per_world: int = 20
+    min_visible: float = 0.2
+    min_visible_light: float = 0.3
     min_side_px: float = 8.0
     background_p: float = 0.6
     distractor_p: float = 0.5
@@ -226,6 +250,46 @@ def view_on_mission(world: World, rng: np.random.Generator) -> tuple[Pose2D, flo
     return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
 
 
+def curve_ends_s(world: World) -> list[float]:
+    """Where each curve of the world's route ends (arc length, m)."""
+    s, ends = 0.0, []
+    for seg in world.route.segments:
+        s += seg.length_m
+        if isinstance(seg, Arc):
+            ends.append(s)
+    return ends
+
+
+def view_on_generated(world: World, rng: np.random.Generator) -> tuple[Pose2D, float]:
+    """A pose a robot driving a generated mission world has: before one of its objects (up to
+    2.2 m, down to beside it, where a sign leaves the image at its right edge), around the end
+    of a curve (from 1.2 m inside it to 0.6 m past it: a sign just after the curve comes into
+    view there, at the image's edge) or anywhere on the road."""
+    targets = [o for o in world.objects if isinstance(o, (Sign, TrafficLight, Crosswalk))]
+    ends = curve_ends_s(world)
+    pick = rng.random()
+    if targets and pick < 0.45:
+        obj = targets[int(rng.integers(len(targets)))]
+        s = _object_s(world, obj) - float(rng.uniform(0.05, 2.2))
+    elif ends and pick < 0.8:
+        s = ends[int(rng.integers(len(ends)))] + float(rng.uniform(-1.2, 0.6))
+    else:
+        s = float(rng.uniform(0.0, world.route.length_m))
+    s = min(max(s, 0.0), world.route.length_m)
+    pose = world.route.pose_at(s)
+    lateral = float(rng.normal(0.0, 0.04))
+    yaw = pose.yaw_rad + float(rng.normal(0.0, math.radians(6)))
+    x = pose.x_m - lateral * math.sin(pose.yaw_rad)
+    y = pose.y_m + lateral * math.cos(pose.yaw_rad)
+    return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
+
+
+def generated_world(seed: int, k: int) -> World:
+    """Generated mission world ``k`` of a set with seed ``seed`` (its lights on their default
+    cycle, so views at random times see both colours)."""
+    return World.from_spec(generate_world(GENERATED_SEED_BASE + 1000 * seed + k, "mission").world_spec)
+
+
 def random_shadows(world: World, pose: Pose2D, rng: np.random.Generator) -> tuple[Shadow, ...]:
     shadows = []
     for _ in range(int(rng.integers(0, 3))):
@@ -303,7 +367,8 @@ def select_labels(
     cfg: DatasetConfig,
 ) -> np.ndarray:
     """Oracle boxes kept as labels ``[k, 5]`` (class, x1, y1, x2, y2): big enough, enough of
-    the object inside the image and not mostly hidden behind a nearer sign or light."""
+    the object inside the image (``cfg.min_visible`` of a sign's face, ``cfg.min_visible_light``
+    of a light's housing) and not mostly hidden behind a nearer sign or light."""
     index = {name: i for i, name in enumerate(CLASS_NAMES)}
     faces = [(dist, full) for _, dist, full, _ in regions if full is not None]
     rows = []
@@ -321,7 +386,8 @@ def select_labels(
             best = max(scored, key=lambda item: item[0], default=None)
             if best is not None and best[0] > 0.9:
                 _, dist, full = best
-                if _area(box) < cfg.min_visible * _area(full):
+                least = cfg.min_visible_light if name in ("red", "green") else cfg.min_visible
+                if _area(box) < least * _area(full):
                     continue
                 hidden = sum(_inter(other, box) for d, other in faces if d < dist - 1e-6)
                 if hidden > 0.5 * _area(box):
@@ -531,18 +597,31 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
     (out / "labels").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     counts = np.zeros(len(CLASS_NAMES), dtype=int)
+    if cfg.mission_fraction + cfg.generated_fraction > 1.0 + 1e-9:
+        raise ConfigError(
+            f"Dataset mission_fraction {cfg.mission_fraction} and generated_fraction {cfg.generated_fraction} "
+            "add up to more than 1; lower one of them."
+        )
     n_mission = int(round(cfg.count * cfg.mission_fraction))
+    n_generated = min(int(round(cfg.count * cfg.generated_fraction)), cfg.count - n_mission)
     mission_world = World.from_spec(mission_spec())
     scene: SceneSet | None = None
     for k in range(cfg.count):
-        on_mission = k < n_mission
-        if on_mission:
+        if k < n_mission:
             if k % cfg.views_per_world == 0:
                 camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
                 scene = SceneSet(mission_world, camera)
             pose, t_s = view_on_mission(mission_world, rng)
+        elif k < n_mission + n_generated:
+            j = k - n_mission
+            if j % cfg.generated_views_per_world == 0:
+                # the suite drives generated worlds with the default camera: 40 % of them here
+                camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
+                scene = SceneSet(generated_world(cfg.seed, j // cfg.generated_views_per_world), camera)
+            assert scene is not None
+            pose, t_s = view_on_generated(scene.world, rng)
         else:
-            if (k - n_mission) % cfg.views_per_world == 0:
+            if (k - n_mission - n_generated) % cfg.views_per_world == 0:
                 world = World.from_spec(random_world_spec(rng))
                 scene = SceneSet(world, random_camera(rng))
             assert scene is not None
@@ -567,7 +646,7 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
         "images": cfg.count,
         "labels": dict(zip(CLASS_NAMES, counts.tolist(), strict=True)),
         "config": asdict(cfg),
-        "command": f"python -m selfdrive.train.dataset --out {out} --count {cfg.count} --seed {cfg.seed}",
+        "command": command_line(out, cfg),
     }
     (out / "meta.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -583,19 +662,37 @@ def yolo_lines(labels: np.ndarray) -> str:
     return "".join(line + "\n" for line in lines)
 
 
+def command_line(out: Path, cfg: DatasetConfig) -> str:
+    """The command that writes this set (options left at their defaults are not named)."""
+    default = DatasetConfig()
+    parts = [f"python -m selfdrive.train.dataset --out {out} --count {cfg.count} --seed {cfg.seed}"]
+    for key in ("mission_fraction", "generated_fraction", "views_per_world", "min_visible"):
+        if getattr(cfg, key) != getattr(default, key):
+            parts.append(f"--{key.replace('_', '-')} {getattr(cfg, key)}")
+    return " ".join(parts)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Render a labelled set for the sign detector.")
     parser.add_argument("--out", required=True, help="folder to write images/ and labels/ in")
     parser.add_argument("--count", type=int, default=5000)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--mission-fraction", type=float, default=0.3)
-    parser.add_argument("--views-per-world", type=int, default=40)
+    default = DatasetConfig()
+    parser.add_argument("--mission-fraction", type=float, default=default.mission_fraction,
+                        help="share of views on the default mission track")
+    parser.add_argument("--generated-fraction", type=float, default=default.generated_fraction,
+                        help="share of views on generated mission worlds (world seeds from 100000)")
+    parser.add_argument("--views-per-world", type=int, default=default.views_per_world)
+    parser.add_argument("--min-visible", type=float, default=default.min_visible,
+                        help="label a sign when at least this share of its face is in the image")
     args = parser.parse_args(argv)
     cfg = DatasetConfig(
         count=args.count,
         seed=args.seed,
         mission_fraction=args.mission_fraction,
+        generated_fraction=args.generated_fraction,
         views_per_world=args.views_per_world,
+        min_visible=args.min_visible,
     )
     summary = generate(args.out, cfg, log=lambda m: print(m, flush=True))
     print(json.dumps(summary["labels"]))

@@ -3,6 +3,10 @@
     python -m selfdrive.train.train --data /work/data/signs_train --epochs 30 \\
         --out src/selfdrive/models/signs.onnx --workdir /work/runs/signs
 
+``--init PATH`` starts from trained weights instead of random ones (fine-tuning): a
+``.pt`` checkpoint of this script or a SignNet ``.onnx`` export such as the shipped model
+(see :mod:`selfdrive.train.init`); the file and its SHA-256 go into the training record.
+
 Training is deterministic for a given ``--seed`` and thread count. A small slice of the
 training folder (``--val-fraction``) scores the EMA weights every ``--val-every`` epochs to
 pick the checkpoint to export; the held-out set of :mod:`selfdrive.train.evaluate` is never
@@ -25,6 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual alias
 
+from selfdrive.errors import SelfdriveError
 from selfdrive.io.onnx import letterbox_image
 from selfdrive.perception.yolo import Letterbox, boxes_to_letterbox, letterbox_params, postprocess
 from selfdrive.train.evaluate import LabelledImage, load_set, score_detections
@@ -68,6 +73,8 @@ class TrainConfig:
     max_iters: int | None = None
     limit: int | None = None
     log_every: int = 20
+    #: trained weights to start from (a .pt checkpoint or a SignNet .onnx), None = random
+    init: str | None = None
 
 
 # ---------------------------------------------------------------- data
@@ -278,6 +285,14 @@ def train(cfg: TrainConfig, log=print) -> dict:
     log(f"loaded {len(train_items)} training and {len(val_items)} validation images in {time.monotonic() - t0:.0f} s")
 
     net = SignNet(spec)
+    record: dict = {"config": asdict(cfg), "epochs": [], "best_val_map50": None}
+    if cfg.init:
+        from selfdrive.train.init import load_init
+
+        # the batch norms rebuilt from an export are measured on unaugmented training images
+        calibration = train_set.images[: min(256, len(train_items))].float() / 255.0
+        record["init"] = load_init(net, cfg.init, calibration)
+        log(f"initialised from {cfg.init} ({record['init']['kind']})")
     ema = Ema(net)
     grids = make_grids(spec)
     opt = torch.optim.AdamW(param_groups(net, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.99))
@@ -287,7 +302,6 @@ def train(cfg: TrainConfig, log=print) -> dict:
         total = min(total, cfg.max_iters)
     workdir = Path(cfg.workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    record: dict = {"config": asdict(cfg), "epochs": [], "best_val_map50": None}
     best = -1.0
     it = 0
     t_start = time.monotonic()
@@ -363,12 +377,17 @@ def train(cfg: TrainConfig, log=print) -> dict:
 
 def _summary(record: dict) -> dict:
     cfg = record["config"]
-    return {
+    out = {
         "data": cfg["data"],
         "epochs": len(record["epochs"]),
         "seed": cfg["seed"],
         "best_val_map50": record.get("best_val_map50"),
     }
+    if record.get("init"):
+        init = record["init"]
+        out["init"] = {"path": init["path"], "sha256": init["sha256"], "kind": init["kind"]}
+        out["lr"] = cfg["lr"]
+    return out
 
 
 def _save(path: Path, net: SignNet, spec: SignNetSpec, names: Sequence[str], record: dict) -> None:
@@ -401,6 +420,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--limit", type=int, default=None, help="use only the first N images")
     parser.add_argument("--warmup-iters", type=int, default=300)
     parser.add_argument("--log-every", type=int, default=20)
+    parser.add_argument("--init", default=None,
+                        help="start from these weights: a .pt checkpoint or a SignNet .onnx (fine-tuning)")
     args = parser.parse_args(argv)
     w_px, h_px = (int(v) for v in args.input.lower().split("x"))
     cfg = TrainConfig(
@@ -421,12 +442,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         limit=args.limit,
         warmup_iters=args.warmup_iters,
         log_every=args.log_every,
+        init=args.init,
     )
 
     def log(msg: str) -> None:
         print(msg, flush=True)
 
-    record = train(cfg, log)
+    try:
+        record = train(cfg, log)
+    except SelfdriveError as err:
+        print(f"Error: {err}", file=sys.stderr)
+        return 2
     print(json.dumps(_summary(record)), file=sys.stdout)
     return 0
 

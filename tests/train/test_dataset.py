@@ -1,0 +1,96 @@
+"""The training set generator: which boxes become labels, and the generated mission worlds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from selfdrive.errors import ConfigError
+from selfdrive.sim.generate import generate_world
+from selfdrive.sim.world import Arc, World
+from selfdrive.train.dataset import (
+    GENERATED_SEED_BASE,
+    DatasetConfig,
+    curve_ends_s,
+    generate,
+    generated_world,
+    select_labels,
+    view_on_generated,
+)
+from selfdrive.types import CLASS_NAMES
+
+
+def cut_at_right_edge(visible: float) -> tuple[tuple[float, ...], np.ndarray]:
+    """A 100 x 100 px face running off a 640 px wide image with ``visible`` of it inside:
+    the oracle's (clipped) box and the face's whole box."""
+    x1 = 640.0 - 100.0 * visible
+    return (x1, 100.0, 640.0, 200.0), np.array([x1, 100.0, x1 + 100.0, 200.0])
+
+
+@pytest.mark.parametrize(
+    ("name", "visible", "kept"),
+    [
+        ("right", 0.25, True),  # a quarter in view, as a sign beside a curve's exit first is
+        ("right", 0.21, True),
+        ("go", 0.15, False),  # a sliver: too little to tell the arrow
+        ("park", 1.0, True),
+        ("red", 0.25, False),  # a light's lit lamp may be the part out of view
+        ("green", 0.35, True),
+    ],
+)
+def test_signs_are_labelled_down_to_a_fifth_in_view_and_lights_to_three_tenths(name, visible, kept):
+    box, full = cut_at_right_edge(visible)
+    labels = select_labels([(name, box)], [(None, 1.0, full, [])], DatasetConfig())
+    assert (len(labels) == 1) is kept
+    if kept:
+        assert int(labels[0, 0]) == CLASS_NAMES.index(name)
+        assert labels[0, 1:].tolist() == list(box)
+
+
+def test_the_old_rule_is_an_option():
+    box, full = cut_at_right_edge(0.25)
+    assert len(select_labels([("right", box)], [(None, 1.0, full, [])], DatasetConfig(min_visible=0.3))) == 0
+
+
+def test_generated_worlds_come_from_seeds_above_the_base_apart_per_set_seed():
+    world = generated_world(seed=2, k=3)
+    want = World.from_spec(generate_world(GENERATED_SEED_BASE + 2003, "mission").world_spec)
+    assert world.route.length_m == pytest.approx(want.route.length_m)
+    other = generated_world(seed=1001, k=3)  # the held-out set's worlds are others
+    assert other.route.length_m != pytest.approx(world.route.length_m)
+
+
+def test_a_curve_end_is_where_each_arc_of_the_route_stops():
+    world = World.from_spec({"route": [{"straight": 1.0}, {"arc": {"radius_m": 0.5, "angle_deg": 90}},
+                                       {"straight": 0.5}, {"arc": {"radius_m": 1.0, "angle_deg": -45}}]})
+    arc1 = Arc(0.5, 90).length_m
+    assert curve_ends_s(world) == pytest.approx([1.0 + arc1, 1.0 + arc1 + 0.5 + Arc(1.0, -45).length_m])
+
+
+def test_views_on_a_generated_world_stand_on_its_road_facing_along_it():
+    world = generated_world(seed=5, k=0)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        pose, t_s = view_on_generated(world, rng)
+        s, lateral, _ = world.route.project(pose.x_m, pose.y_m)
+        assert abs(lateral) < 0.25
+        yaw_error = (pose.yaw_rad - world.route.pose_at(s).yaw_rad + np.pi) % (2 * np.pi) - np.pi
+        assert abs(yaw_error) < np.radians(35)
+        assert 0.0 <= t_s <= 30.0
+
+
+def test_a_set_can_be_all_generated_worlds(tmp_path):
+    cfg = DatasetConfig(count=3, seed=4, mission_fraction=0.0, generated_fraction=1.0, generated_views_per_world=2)
+    summary = generate(tmp_path, cfg, log=None)
+    assert summary["images"] == 3
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["config"]["generated_fraction"] == 1.0
+    assert "--generated-fraction 1.0" in meta["command"]
+    assert len(list((tmp_path / "images").glob("*.jpg"))) == 3
+
+
+def test_fractions_adding_up_to_more_than_one_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match="add up to more than 1"):
+        generate(tmp_path, DatasetConfig(count=4, mission_fraction=0.6, generated_fraction=0.6), log=None)
