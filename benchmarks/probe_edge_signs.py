@@ -69,7 +69,11 @@ def face_box(world, camera, pose, sign: Sign):
     return None
 
 
-def probe_world(scenario: dict, class_name: str, models: dict[str, OnnxDetector], every: int) -> list[Seen]:
+def probe_world(
+    scenario: dict, class_name: str, models: dict[str, OnnxDetector], every: int
+) -> tuple[list[Seen], bool]:
+    """The frames of one oracle-driven run where the oracle boxes a ``class_name`` sign, with
+    each model's best score on it; and whether the oracle's run succeeded."""
     sc = scenario_from_dict(dict(scenario), "generated")
     seen: list[Seen] = []
 
@@ -114,8 +118,8 @@ def probe_world(scenario: dict, class_name: str, models: dict[str, OnnxDetector]
 
         return [sink]
 
-    run_scenario(sc, seed=sc.seed, detector="oracle", session_hook=hook)
-    return seen
+    report, _ = run_scenario(sc, seed=sc.seed, detector="oracle", session_hook=hook)
+    return seen, report.success
 
 
 def main() -> int:
@@ -139,11 +143,12 @@ def main() -> int:
     per_world = []
     for i in indices:
         g = generate_world(world_seed(args.seed, i), args.kind, name=f"{args.kind}-{args.seed}-{i:03d}")
-        seen = probe_world(g.scenario, args.class_name, models, args.every)
+        seen, ok = probe_world(g.scenario, args.class_name, models, args.every)
         frames += seen
         first = {n: next((s.index for s in seen if s.scores[n] >= args.conf), None) for n in models}
         per_world.append((g.name, seen[0].index if seen else None, len(seen), first))
-        print(f"{g.name}: oracle first frame {per_world[-1][1]}, {len(seen)} frames; first hit "
+        print(f"{g.name}: oracle {'drove it' if ok else 'FAILED'}, first frame {per_world[-1][1]}, "
+              f"{len(seen)} frames, most in view {max((s.visible for s in seen), default=0):.2f}; first hit "
               + ", ".join(f"{n} {v}" for n, v in first.items()), flush=True)
     print(f"\n{len(frames)} frames with a '{args.class_name}' box from the oracle, hit = score >= {args.conf}")
     for name in models:
