@@ -8,15 +8,20 @@ import numpy as np
 import pytest
 
 from selfdrive.errors import ConfigError
+from selfdrive.sim.camera import CameraSpec
 from selfdrive.sim.generate import generate_world
-from selfdrive.sim.world import Arc, World
+from selfdrive.sim.world import Arc, Pose2D, Sign, World
 from selfdrive.train.dataset import (
+    EDGE_VISIBLE_RANGE,
     GENERATED_SEED_BASE,
     DatasetConfig,
     curve_ends_s,
     generate,
     generated_world,
     select_labels,
+    share_in_view,
+    turn_to_edge,
+    view_cut_by_edge,
     view_on_generated,
 )
 from selfdrive.types import CLASS_NAMES
@@ -94,3 +99,48 @@ def test_a_set_can_be_all_generated_worlds(tmp_path):
 def test_fractions_adding_up_to_more_than_one_are_refused(tmp_path):
     with pytest.raises(ConfigError, match="add up to more than 1"):
         generate(tmp_path, DatasetConfig(count=4, mission_fraction=0.6, generated_fraction=0.6), log=None)
+
+
+@pytest.mark.parametrize("right", [True, False])
+@pytest.mark.parametrize("want", [0.25, 0.5])
+def test_a_turn_to_the_edge_puts_the_asked_share_of_the_sign_in_view(right, want):
+    # a sign on the right for the right side, on the left for the left side (20 % of random worlds')
+    offset = -0.3 if right else 0.3
+    world = World.from_spec({"route": [{"straight": 3.0}],
+                             "objects": [{"type": "sign", "class_name": "right", "s_m": 2.0, "offset_m": offset}]})
+    sign = world.objects[0]
+    at = Pose2D(1.0, 0.0, 0.0)  # 1 m before the sign, on the road's centre
+    cam = CameraSpec()
+    turn = turn_to_edge(world, cam, at, sign, right, want)
+    assert turn is not None
+    pose = Pose2D(at.x_m, at.y_m, turn)
+    assert share_in_view(world, cam, pose, sign, right) == pytest.approx(want, abs=0.01)
+    # the right side cuts a sign on the right when the robot looks left of it, and the other way round
+    assert (turn > 0) is right
+    assert turn_to_edge(world, cam, at, sign, not right, want) is None  # the other side: beyond 35 degrees
+
+
+def test_edge_views_cut_a_sign_at_the_image_side_from_the_road():
+    world = generated_world(seed=5, k=1)
+    cam = CameraSpec()
+    rng = np.random.default_rng(3)
+    cut = 0
+    for _ in range(20):
+        view = view_cut_by_edge(world, cam, rng)
+        assert view is not None
+        pose, _ = view
+        s, lateral, _ = world.route.project(pose.x_m, pose.y_m)
+        assert abs(lateral) < 0.3
+        shares = []
+        for sign in (o for o in world.objects if isinstance(o, Sign)):
+            for right in (True, False):
+                v = share_in_view(world, cam, pose, sign, right)
+                if v is not None and EDGE_VISIBLE_RANGE[0] - 0.01 <= v <= EDGE_VISIBLE_RANGE[1] + 0.01:
+                    shares.append(v)
+        cut += bool(shares)
+    assert cut == 20
+
+
+def test_a_world_without_signs_has_no_edge_view():
+    world = World.from_spec({"route": [{"straight": 3.0}]})
+    assert view_cut_by_edge(world, CameraSpec(), np.random.default_rng(0)) is None

@@ -29,7 +29,10 @@ cast, blur, motion blur, noise and JPEG quality. Signs less than ``min_visible``
 image (lights: ``min_visible_light``) or hidden by a nearer object are left unlabelled.
 Signs are labelled down to a fifth in view: when driving, a sign beside a curve's exit is
 first seen that way, and the robot must know it then; a light's lit lamp may be the part
-out of view, so lights keep the stricter rule.
+out of view, so lights keep the stricter rule. ``edge_p`` of the views on generated and
+random worlds are *edge views*: the robot stands 0.2-1.8 m before a sign, turned (at most 35
+degrees off the road) so that the image's side cuts the sign with 18-70 % of its face in view;
+random poses gave about one such right sign in a hundred.
 
 Needs no torch. The same seed writes the same set.
 """
@@ -80,7 +83,9 @@ class DatasetConfig:
     them on the default mission track, ``generated_fraction`` on generated mission worlds of
     ``generated_views_per_world`` views each, the rest on random worlds of ``views_per_world``
     views. A sign is labelled when at least ``min_visible`` of its face is in the image, a
-    light when ``min_visible_light`` of its housing is."""
+    light when ``min_visible_light`` of its housing is. ``edge_p`` of the views on generated
+    and random worlds are turned so that a sign is cut by the image's side (see
+    :func:`view_cut_by_edge`)."""
 
     count: int = 5000
     seed: int = 1
@@ -90,6 +95,7 @@ class DatasetConfig:
     generated_views_per_world: int = 20
     min_visible: float = 0.2
     min_visible_light: float = 0.3
+    edge_p: float = 0.25
     min_side_px: float = 8.0
     background_p: float = 0.6
     distractor_p: float = 0.5
@@ -282,6 +288,96 @@ def view_on_generated(world: World, rng: np.random.Generator) -> tuple[Pose2D, f
     x = pose.x_m - lateral * math.sin(pose.yaw_rad)
     y = pose.y_m + lateral * math.cos(pose.yaw_rad)
     return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
+
+
+#: Edge views: how much of the sign's face is in view (drawn uniformly) ...
+EDGE_VISIBLE_RANGE = (0.18, 0.7)
+#: ... how far before the sign the robot is (along the road, m) ...
+EDGE_BEFORE_RANGE_M = (0.2, 1.8)
+#: ... and how far the heading may turn from the road's to get it there (a robot in a curve
+#: or leaving one looks this far off the straight ahead).
+EDGE_MAX_TURN_DEG = 35.0
+
+
+def face_box_px(world: World, cam: CameraSpec, pose: Pose2D, sign: Sign) -> np.ndarray | None:
+    """The unclipped pixel box (x1, y1, x2, y2) of a sign's face, None when its back is turned
+    to the camera or it is not wholly in front of it."""
+    base = world.upright_pose(sign)
+    if not faces_camera(base, cam.position_world(pose)):
+        return None
+    uv, z = cam.project_points(pose, upright_quads(sign, base)[1][0])
+    if np.any(z < NEAR_M):
+        return None
+    return np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
+
+
+def share_in_view(world: World, cam: CameraSpec, pose: Pose2D, sign: Sign, right: bool) -> float | None:
+    """How much of the sign's face box lies left of the image's right side (``right``) or right
+    of its left side, unclipped (below 0 or above 1 when it is wholly out or beyond)."""
+    box = face_box_px(world, cam, pose, sign)
+    if box is None or box[2] - box[0] < 1.0:
+        return None
+    if right:
+        return float((cam.width_px - box[0]) / (box[2] - box[0]))
+    return float(box[2] / (box[2] - box[0]))
+
+
+def turn_to_edge(world: World, cam: CameraSpec, at: Pose2D, sign: Sign, right: bool, want: float) -> float | None:
+    """The turn (rad, left positive) from ``at`` that puts ``want`` of the sign's face in view at
+    the image's right or left side, within ``EDGE_MAX_TURN_DEG``; None if there is none."""
+
+    def share(turn_rad: float) -> float | None:
+        return share_in_view(world, cam, Pose2D(at.x_m, at.y_m, at.yaw_rad + turn_rad), sign, right)
+
+    # the share changes monotonically with the turn where the face is in front: bracket, bisect
+    turns = [float(t) for t in np.radians(np.linspace(-EDGE_MAX_TURN_DEG, EDGE_MAX_TURN_DEG, 29))]
+    shares = [share(t) for t in turns]
+    for k in range(len(turns) - 1):
+        a, b = shares[k], shares[k + 1]
+        if a is None or b is None or not min(a, b) <= want <= max(a, b):
+            continue
+        lo, hi, at_lo = turns[k], turns[k + 1], a
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            v = share(mid)
+            if v is None:
+                return None
+            if (v < want) == (at_lo < want):
+                lo, at_lo = mid, v
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+    return None
+
+
+def view_cut_by_edge(world: World, cam: CameraSpec, rng: np.random.Generator) -> tuple[Pose2D, float] | None:
+    """A pose on the road before one of the world's signs, turned so that the image's right
+    (three in four) or left side cuts the sign with a drawn share of its face in view.
+
+    The views a robot has of a sign beside the road just after a curve: it comes into view at
+    the image's side, big and close, and may never be seen whole. Random poses rarely give
+    them. None when no sign can be brought to the edge from the drawn places."""
+    signs = [o for o in world.objects if isinstance(o, Sign)]
+    if not signs:
+        return None
+    for _try in range(12):
+        sign = signs[int(rng.integers(len(signs)))]
+        s = _object_s(world, sign) - float(rng.uniform(*EDGE_BEFORE_RANGE_M))
+        s = min(max(s, 0.0), world.route.length_m)
+        road = world.route.pose_at(s)
+        lateral = float(rng.normal(0.0, 0.05))
+        at = Pose2D(road.x_m - lateral * math.sin(road.yaw_rad), road.y_m + lateral * math.cos(road.yaw_rad),
+                    road.yaw_rad)
+        right = bool(rng.random() < 0.75)
+        turn = turn_to_edge(world, cam, at, sign, right, float(rng.uniform(*EDGE_VISIBLE_RANGE)))
+        if turn is None:
+            continue
+        pose = Pose2D(at.x_m, at.y_m, at.yaw_rad + turn)
+        box = face_box_px(world, cam, pose, sign)
+        if box is None or box[3] - box[1] < 10.0:
+            continue  # too far to be labelled: draw again
+        return pose, float(rng.uniform(0.0, 30.0))
+    return None
 
 
 def generated_world(seed: int, k: int) -> World:
@@ -619,13 +715,15 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
                 camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
                 scene = SceneSet(generated_world(cfg.seed, j // cfg.generated_views_per_world), camera)
             assert scene is not None
-            pose, t_s = view_on_generated(scene.world, rng)
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if rng.random() < cfg.edge_p else None
+            pose, t_s = edge or view_on_generated(scene.world, rng)
         else:
             if (k - n_mission - n_generated) % cfg.views_per_world == 0:
                 world = World.from_spec(random_world_spec(rng))
                 scene = SceneSet(world, random_camera(rng))
             assert scene is not None
-            pose, t_s = view_near_object(scene.world, rng)
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if rng.random() < cfg.edge_p else None
+            pose, t_s = edge or view_near_object(scene.world, rng)
         assert scene is not None
         sample = render_sample(scene, pose, t_s, cfg, rng)
         name = f"{k:06d}"
@@ -666,7 +764,7 @@ def command_line(out: Path, cfg: DatasetConfig) -> str:
     """The command that writes this set (options left at their defaults are not named)."""
     default = DatasetConfig()
     parts = [f"python -m selfdrive.train.dataset --out {out} --count {cfg.count} --seed {cfg.seed}"]
-    for key in ("mission_fraction", "generated_fraction", "views_per_world", "min_visible"):
+    for key in ("mission_fraction", "generated_fraction", "views_per_world", "min_visible", "edge_p"):
         if getattr(cfg, key) != getattr(default, key):
             parts.append(f"--{key.replace('_', '-')} {getattr(cfg, key)}")
     return " ".join(parts)
@@ -685,6 +783,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--views-per-world", type=int, default=default.views_per_world)
     parser.add_argument("--min-visible", type=float, default=default.min_visible,
                         help="label a sign when at least this share of its face is in the image")
+    parser.add_argument("--edge-p", type=float, default=default.edge_p,
+                        help="share of views on generated and random worlds turned so a sign is cut by a side")
     args = parser.parse_args(argv)
     cfg = DatasetConfig(
         count=args.count,
@@ -693,6 +793,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         generated_fraction=args.generated_fraction,
         views_per_world=args.views_per_world,
         min_visible=args.min_visible,
+        edge_p=args.edge_p,
     )
     summary = generate(args.out, cfg, log=lambda m: print(m, flush=True))
     print(json.dumps(summary["labels"]))
