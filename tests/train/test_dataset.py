@@ -144,3 +144,13 @@ def test_edge_views_cut_a_sign_at_the_image_side_from_the_road():
 def test_a_world_without_signs_has_no_edge_view():
     world = World.from_spec({"route": [{"straight": 3.0}]})
     assert view_cut_by_edge(world, CameraSpec(), np.random.default_rng(0)) is None
+
+
+def test_an_option_turned_off_draws_nothing_so_older_sets_are_written_again():
+    from selfdrive.train.dataset import _draw
+
+    rng = np.random.default_rng(9)
+    before = rng.bit_generator.state
+    assert _draw(rng, 0.0) is False
+    assert rng.bit_generator.state == before
+    assert _draw(rng, 1.0) is True and rng.bit_generator.state != before

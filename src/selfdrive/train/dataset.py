@@ -686,6 +686,12 @@ def render_sample(scene: SceneSet, pose: Pose2D, t_s: float, cfg: DatasetConfig,
     return Sample(image, labels, int(rng.integers(60, 96)))
 
 
+def _draw(rng: np.random.Generator, p: float) -> bool:
+    """True with probability ``p``; draws nothing when ``p`` is 0, so a set made with an option
+    off is the set the generator wrote before the option existed."""
+    return p > 0.0 and bool(rng.random() < p)
+
+
 def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, Any]:
     """Write ``cfg.count`` images and labels under ``out_dir``; returns the set's summary."""
     out = Path(out_dir)
@@ -715,14 +721,14 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
                 camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
                 scene = SceneSet(generated_world(cfg.seed, j // cfg.generated_views_per_world), camera)
             assert scene is not None
-            edge = view_cut_by_edge(scene.world, scene.camera, rng) if rng.random() < cfg.edge_p else None
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if _draw(rng, cfg.edge_p) else None
             pose, t_s = edge or view_on_generated(scene.world, rng)
         else:
             if (k - n_mission - n_generated) % cfg.views_per_world == 0:
                 world = World.from_spec(random_world_spec(rng))
                 scene = SceneSet(world, random_camera(rng))
             assert scene is not None
-            edge = view_cut_by_edge(scene.world, scene.camera, rng) if rng.random() < cfg.edge_p else None
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if _draw(rng, cfg.edge_p) else None
             pose, t_s = edge or view_near_object(scene.world, rng)
         assert scene is not None
         sample = render_sample(scene, pose, t_s, cfg, rng)
