@@ -6,7 +6,8 @@ The pinned values are what ``selfdrive sim --no-video`` reported before those ch
 rounded as report.json rounds them; the command stream hashed at telemetry's rounding). Change
 them only with a change that is meant to change the driving, say so in its commit, and print
 the new ones with ``python tests/sim/test_driving_pinned.py``. (Re-pinned when the sign reactions
-came to act on the ground, issue 11, with issue 16's speed cap and look-ahead.)
+came to act on the ground, issue 11, with issue 16's speed cap and look-ahead; the model's
+entry alone when the shipped model was fine-tuned on signs cut by the image's side.)
 """
 
 from __future__ import annotations
@@ -50,18 +51,18 @@ PINNED = {'oracle': {'frames': 1588,
                      'longitudinal_error_m': 0.0053,
                      'heading_error_deg': 0.04},
             'commands_sha256': '320be96a664bdc8aaa290c0c78fc2bbe3b2bad54d716cdb95fdcb839d16ffb06'},
- 'model': {'frames': 1588,
+ 'model': {'frames': 1589,
            'ended_by': 'parked',
            'success': True,
-           'metrics': {'rms_lateral_error_m': 0.0053,
-                       'max_lateral_error_m': 0.0209,
+           'metrics': {'rms_lateral_error_m': 0.0061,
+                       'max_lateral_error_m': 0.0241,
                        'median_lateral_error_m': 0.0011,
-                       'p95_lateral_error_m': 0.0158,
-                       'rms_heading_error_deg': 1.22,
+                       'p95_lateral_error_m': 0.018,
+                       'rms_heading_error_deg': 1.19,
                        'lane_departures': 0,
                        'time_out_of_lane_s': 0.0,
-                       'distance_m': 6.019,
-                       'survival_time_s': 52.93,
+                       'distance_m': 6.02,
+                       'survival_time_s': 52.97,
                        'red_light_violations': 0,
                        'stop_before_line_m': 0.198,
                        'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
@@ -69,16 +70,16 @@ PINNED = {'oracle': {'frames': 1588,
            'events': [[5.667, 'crosswalk_slow'],
                       [6.767, 'red_stop'],
                       [12.767, 'green_go'],
-                      [19.567, 'crosswalk_done'],
-                      [35.733, 'right_turn'],
-                      [38.567, 'right_turn_done'],
+                      [19.5, 'crosswalk_done'],
+                      [35.7, 'right_turn'],
+                      [38.633, 'right_turn_done'],
                       [46.933, 'park_start'],
-                      [51.9, 'parked']],
+                      [51.933, 'parked']],
            'park': {'inside': True,
                     'lateral_error_m': 0.0024,
-                    'longitudinal_error_m': 0.0054,
-                    'heading_error_deg': 0.03},
-           'commands_sha256': 'e5799b2561da26c62d18fac858cb78cb369e5b81b62784ac00883e34b8b42d99'}}
+                    'longitudinal_error_m': 0.0056,
+                    'heading_error_deg': 0.06},
+           'commands_sha256': 'ecfa945dfdc277ce281003448654b5f570b3db6e3e6e390e7e8fd71761f5cc69'}}
 
 
 def drive(kind: str) -> dict:
