@@ -11,7 +11,7 @@ import pytest
 
 from selfdrive.config import CameraConfig, LaneConfig
 from selfdrive.perception import line_track
-from selfdrive.perception.road import observe_road, scan_geometry
+from selfdrive.perception.road import _observe_rows, observe_road, scan_geometry
 from selfdrive.sim.camera import CameraSpec
 from selfdrive.sim.render import Renderer
 from selfdrive.sim.world import Pose2D, World
@@ -48,10 +48,14 @@ def drive(world: World, lane: LaneConfig, offset_m: float, frames: int):
 def test_a_dashed_line_alone_gives_the_lane_in_every_frame_with_its_points_across_frames(dash):
     offset = 0.03
     frames = drive(straight(dash), NO_WHITE, offset, 80)[20:]  # after the memory filled up
-    alone = sum(o.road.near_centre is not None for o, _ in frames)
     filled = [f.road for _, f in frames]
     assert all(r.near_centre is not None for r in filled)
-    assert alone < len(frames)  # the frame alone misses the near stretch in some frames
+    # one pass of the rows alone misses the near stretch in some frames (a frame's denser
+    # second pass, or the memory, fills it)
+    renderer, geo = Renderer(straight(dash), CameraSpec()), scan_geometry(CAM, NO_WHITE, 640, 480)
+    rows_alone = [_observe_rows(renderer.render(Pose2D(0.3 + i * STEP_M, offset, 0.0), 0.0), NO_WHITE, geo)
+                  for i in range(20, 80)]
+    assert sum(r.near_centre is not None for r in rows_alone) < len(rows_alone)
     for r in filled:
         # the centre half a lane right of the yellow line, which runs 0.2 - offset left
         assert r.near_centre.lateral_at(r.range_m[0]) == pytest.approx(-offset, abs=0.004)

@@ -289,3 +289,45 @@ def test_a_wide_low_camera_scans_from_its_nearest_visible_ground_to_the_configur
     assert ok.all() and x[-1] == pytest.approx(far_m, abs=0.03)
     steps = np.diff(x)
     assert np.all(steps > 0) and steps.max() < 2.0 * (far_m - near) / (lane.scan_rows - 1)
+
+
+def _tile_world() -> World:
+    # the wide-angle-tiles mat: 0.22 m lane, dashed yellow centre line, an R 0.2 m right curve
+    return World.from_spec({"lane_width_m": 0.22, "line_width_m": 0.02,
+                            "yellow_dash": {"dash_m": 0.06, "gap_m": 0.09},
+                            "route": [{"straight": 1.0}, {"arc": {"radius_m": 0.2, "angle_deg": -90}},
+                                      {"straight": 1.0}]})
+
+
+def test_where_the_rows_see_too_little_near_the_robot_rows_twice_as_dense_are_scanned():
+    from selfdrive.perception.road import DENSE_BELOW_POINTS, _near_points, _observe_rows
+
+    cam = CameraConfig(hfov_deg=91.0, height_m=0.11, pitch_deg=19.0)
+    spec = CameraSpec(hfov_deg=91.0, height_m=0.11, pitch_deg=19.0)
+    lane = dataclasses.replace(LANE, width_m=0.22, line_width_m=0.02)
+    world = _tile_world()
+    renderer = Renderer(world, spec)
+    geo = scan_geometry(cam, lane, 640, 480)
+    sparse = denser = 0
+    for s in np.arange(0.85, 1.25, 0.02):
+        img = renderer.render(pose_on(world, float(s)), 0.0)
+        rows = _observe_rows(img, lane, geo)
+        road = observe_road(img, lane, cam).road
+        if _near_points(rows) < DENSE_BELOW_POINTS:
+            sparse += 1
+            # the second pass: more points of the lines, and never fewer
+            assert _near_points(road) >= _near_points(rows)
+            denser += _near_points(road) > _near_points(rows)
+        else:
+            assert road.left == rows.left and road.right == rows.right  # the one pass as it was
+    assert sparse >= 5 and denser >= sparse // 2  # the curve's entry is seen sparsely, and denser helps
+
+
+def test_a_frame_the_rows_see_well_is_scanned_once(straight):
+    from selfdrive.perception.road import _observe_rows
+
+    world, renderer = straight
+    img = renderer.render(pose_on(world, 0.5, 0.02), 0.0)
+    once = _observe_rows(img, LANE, scan_geometry(CAM, LANE, 640, 480))
+    road = observe_road(img, LANE, CAM).road
+    assert road.left == once.left and road.right == once.right and road.centre == once.centre

@@ -30,7 +30,7 @@ It is pure: arrays and configs in, a frozen :class:`~selfdrive.types.LaneObserva
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import cv2
@@ -442,7 +442,38 @@ def observe_road(bgr: np.ndarray, lane: LaneConfig, cam: CameraConfig) -> LaneOb
     return LaneObservation(road.found, -1.0, -1.0, angle, (), w, h, road)
 
 
+#: The near fit needs this many points of the lane's lines on the nearest ``NEAR_SPAN_M`` of
+#: ground; a frame whose rows give fewer is scanned again on rows twice as dense.
+DENSE_BELOW_POINTS = ARC_POINTS + 1
+
+
+@lru_cache(maxsize=32)
+def _dense_geometry(cam: CameraConfig, lane: LaneConfig, width_px: int, height_px: int) -> ScanGeometry:
+    """The rows of :func:`scan_geometry` and the ones midway between them on the ground."""
+    return scan_geometry(cam, replace(lane, scan_rows=2 * lane.scan_rows - 1), width_px, height_px)
+
+
+def _near_points(road: RoadObservation) -> int:
+    """How many points of the lines lie on the nearest ``NEAR_SPAN_M`` of the scanned ground."""
+    far = road.range_m[0] + NEAR_SPAN_M
+    return sum(sum(1 for x, _ in ln.points_m if x <= far) for ln in (road.left, road.right) if ln is not None)
+
+
 def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
+    """Road perception on ``geo``'s rows; where they see too little of the lines near the
+    robot (a dashed line whose dashes fall between rows, a tight curve that takes the line
+    across the view within a few rows), on rows twice as dense."""
+    road = _observe_rows(bgr, lane, geo)
+    if _near_points(road) >= DENSE_BELOW_POINTS or len(geo.rows_px) < 2:
+        return road
+    h, w = bgr.shape[:2]
+    dense = _dense_geometry(geo.camera, lane, w, h)
+    if len(dense.rows_px) <= len(geo.rows_px):
+        return road
+    return _observe_rows(bgr, lane, dense)
+
+
+def _observe_rows(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
     none = RoadObservation(LinesSeen.NONE, None, None, None, lane.width_m, False, 0.0, False, (),
                            (geo.near_m, geo.far_m), geo.camera)
     n_rows = len(geo.rows_px)
