@@ -69,7 +69,9 @@ def test_suites_hold_dashed_and_tight_worlds_in_their_shares():
     # 30 % and 50 %, within three standard deviations of 100 draws
     assert 16 <= tight <= 44 and 35 <= dashed <= 65
     assert any(m["tight"] and m["dashed"] for m in metas)
-    assert not any(G.generate_world(s, "mission").meta["dashed"] for s in range(10))
+    missions = [G.generate_world(G.world_seed(0, i), "mission").meta for i in range(30)]
+    # missions too: half dashed (within three standard deviations of 30 draws), never tight
+    assert 7 <= sum(m["dashed"] for m in missions) <= 23 and not any(m["tight"] for m in missions)
 
 
 def test_a_dashed_line_is_painted_in_dashes_and_gaps():

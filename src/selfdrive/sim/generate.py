@@ -53,7 +53,7 @@ KINDS: tuple[str, ...] = ("lane", "mission")
 VEHICLES: tuple[str, ...] = ("mecanum", "differential", "ackermann")
 
 #: Version of the drawing rules: the same seed gives the same world within one version.
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 
 MAT_LIMIT_M = 6.0
 MAT_BORDER_M = 0.4
@@ -73,8 +73,8 @@ TIGHT_RADIUS_RANGE_M = (0.2, 1.0)
 TIGHT_INNER_MIN_M = 0.08
 #: The camera of a tight world: a small robot's (91 deg wide, 0.11 m up, pitched 19 deg).
 TIGHT_CAMERA = {"hfov_deg": 91.0, "height_m": 0.11, "pitch_deg": 19.0, "forward_m": 0.10}
-#: Half of the worlds have a dashed yellow (centre) line: dashes 0.04 to 0.12 m, gaps 0.5 to
-#: 1.5 times the dash.
+#: Half of the worlds (lane and mission) have a dashed yellow (centre) line: dashes 0.04 to
+#: 0.12 m, gaps 0.5 to 1.5 times the dash.
 DASHED_SHARE = 0.5
 DASH_RANGE_M = (0.04, 0.12)
 GAP_RANGE_FRAC = (0.5, 1.5)
@@ -123,8 +123,12 @@ def generate_world(seed: int, kind: str = "lane", vehicle: str | None = None,
         raise ConfigError(f"Vehicle '{vehicle}' is unknown; use one of {', '.join(VEHICLES)}.")
     seed = int(seed)
     rng = np.random.default_rng([seed & 0xFFFFFFFF, KINDS.index(kind), GENERATOR_VERSION])
+    # drawn once, before the course: a course rejected and drawn again keeps them, so the
+    # shares hold (tight courses are rejected more often than others)
+    tight = kind == "lane" and bool(rng.random() < TIGHT_SHARE)
+    dashed = bool(rng.random() < DASHED_SHARE)
     for _attempt in range(400):
-        drawn = _draw_course(rng, kind)
+        drawn = _draw_course(rng, kind, tight, dashed)
         if drawn is None:
             continue
         spec, meta = drawn
@@ -181,8 +185,7 @@ def _signs(rng: np.random.Generator, n: int, need_left: bool, need_right: bool) 
     return signs
 
 
-def _draw_course(rng: np.random.Generator, kind: str) -> tuple[dict, dict] | None:
-    tight = kind == "lane" and bool(rng.random() < TIGHT_SHARE)
+def _draw_course(rng: np.random.Generator, kind: str, tight: bool, dashed: bool) -> tuple[dict, dict] | None:
     if tight:
         lane_w = _u(rng, *TIGHT_LANE_RANGE_M)
         line_w = _u(rng, *TIGHT_LINE_RANGE_M, 4)
@@ -192,7 +195,7 @@ def _draw_course(rng: np.random.Generator, kind: str) -> tuple[dict, dict] | Non
         line_w = _u(rng, 0.020, 0.035, 4)
         r_range = RADIUS_RANGE_M
     dash = None
-    if kind == "lane" and rng.random() < DASHED_SHARE:
+    if dashed:
         dash_m = _u(rng, *DASH_RANGE_M)
         dash = {"dash_m": dash_m, "gap_m": round(dash_m * float(rng.uniform(*GAP_RANGE_FRAC)), 3)}
     route: list[dict] = [{"straight": _u(rng, 0.8, 1.2)}]
