@@ -240,7 +240,7 @@ class SteeringConfig:
 
 @dataclass(frozen=True, slots=True)
 class SearchConfig:
-    """Finding a lost line again (the geometric law; see docs/architecture.md).
+    """Finding a lost line again (see docs/architecture.md).
 
     After the coast (``steering.line_lost_s``) the robot stops. If no line returns within
     ``wait_s``, it turns on the spot at ``wz_radps`` towards the side where the lane was last
@@ -248,7 +248,7 @@ class SearchConfig:
     on; a line seen for ``confirm_s`` resumes lane keeping. After ``total_s`` without one it
     gives up: a held stop. An Ackermann chassis cannot turn on the spot and waits stopped.
     ``enabled`` None means on for ``steering.law: geometric``, off for ``original`` (the
-    JetAuto program stops for good).
+    JetAuto program stops for good; ``enabled: true`` makes it search too).
     """
 
     enabled: bool | None = None
@@ -570,9 +570,6 @@ def config_from_dict(data: dict | None, source: str = "<config>") -> Config:
         cfg = build_dataclass(Config, data, "")
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from None
-    if cfg.search.enabled and cfg.steering.law == "original":
-        raise ConfigError(f"{source}: key 'search.enabled' is true, but steering.law 'original' (the JetAuto "
-                          "program) does not search for a lost line; use steering.law: geometric or drop the key.")
     if cfg.lane.lab_config:
         lab_path = Path(cfg.lane.lab_config)
         if not lab_path.is_absolute() and source not in ("<config>",):

@@ -15,6 +15,7 @@ import pytest
 
 from selfdrive.config import Config, LaneConfig, config_from_dict
 from selfdrive.control.driver import Driver, DriveState, StepDebug
+from selfdrive.control.lane_original import OriginalState
 from selfdrive.control.pid import PidState
 from selfdrive.control.signs import Cause, Mode, Transition
 from selfdrive.errors import SelfdriveError
@@ -565,12 +566,13 @@ def test_resuming_with_restore_goes_back_to_what_the_hold_interrupted_with_a_fre
     assert run.mode is held_from
     run.hold()
     run.for_s(0.5)
-    # the original law's state is its PID
-    run.state = dataclasses.replace(run.state, law=PidState(integral=0.3, last_measurement=0.2, last_t_s=1.0))
+    # the original law's state holds its PID
+    run.state = dataclasses.replace(run.state, law=OriginalState(PidState(integral=0.3, last_measurement=0.2,
+                                                                          last_t_s=1.0)))
     run.state, tr = run.driver.resume(run.state, run.t_s, "frames back for 0.50 s", restore=True,
                                       cause=Cause.CAMERA_GAP)
     assert tr == Transition(tr.t_s, Mode.HELD, resumes_to, "frames back for 0.50 s", Cause.CAMERA_GAP)
-    assert run.state.law == PidState()
+    assert run.state.law.pid == PidState()
 
 
 def test_hold_aborts_the_park_plan():

@@ -144,9 +144,38 @@ def test_out_of_range_search_keys_are_refused_naming_the_key(key, value):
         config_from_dict({"search": {key: value}})
 
 
-def test_the_original_law_cannot_be_told_to_search():
-    with pytest.raises(ConfigError, match="search.enabled.*original"):
-        config_from_dict({"steering": {"law": "original"}, "search": {"enabled": True}})
+def strips_obs(x_frac: float | None) -> LaneObservation:
+    """What the original's strip chain reports: the yellow line at ``x_frac`` of the width (or none)."""
+    if x_frac is None:
+        return LaneObservation(False, -1.0, -1.0, 0.0, (), 640, 480)
+    return LaneObservation(True, 640 * x_frac, 640 * x_frac, 0.0, (), 640, 480)
+
+
+@pytest.mark.parametrize(("x_frac", "way"), [(0.05, 1.0), (0.25, -1.0)])
+def test_the_original_law_searches_when_told_to_first_towards_where_the_line_was(x_frac, way):
+    driver = _driver(steering={"law": "original"}, search={"enabled": True})
+    state, t, log = driver.initial_state(0.0), 0.0, []
+    frames = [x_frac] * 10 + [None] * int(4.0 / DT) + [x_frac] * 10
+    for x in frames:
+        state, cmd, dbg = driver.step(state, strips_obs(x), None, t)
+        log.append((cmd, dbg.reason))
+        t += DT
+    turning = [c for c, r in log if r.startswith("line lost: searching")]
+    # the set-point is 0.125 of the width: a line left of it was last seen on the left
+    assert turning and all(c.vx_mps == 0.0 and c.wz_radps == way * CFG.wz_radps for c in turning)
+    assert any(r == "line lost: a line in view, confirming" for _, r in log)
+    assert log[-1][1] == "lane keeping" and log[-1][0].vx_mps > 0.0 and state.mode is Mode.LANE
+
+
+def test_the_original_law_stops_for_good_by_default():
+    driver = _driver(steering={"law": "original"})
+    state, t = driver.initial_state(0.0), 0.0
+    reasons = []
+    for x in [0.2] * 10 + [None] * int(4.0 / DT):
+        state, cmd, dbg = driver.step(state, strips_obs(x), None, t)
+        reasons.append(dbg.reason)
+        t += DT
+    assert reasons[-1] == "line lost: stopped" and cmd.is_zero()
 
 
 def test_the_default_config_searches():
