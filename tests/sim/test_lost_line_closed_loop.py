@@ -45,3 +45,19 @@ def test_without_the_search_the_robot_turned_away_stays_where_it_is():
     report, reasons = run(scenario(-80.0, search={"enabled": False}))
     assert not report.success
     assert report.metrics["distance_m"] < 0.05 and set(reasons) == {"line lost: stopped"}
+
+
+def test_a_robot_turned_away_counts_its_stop_as_out_of_view_and_one_blind_to_its_lines_as_in_view():
+    # turned away: stopped for a lost line with no lane line in the camera's view
+    report, _ = run(scenario(-80.0, search={"enabled": False}))
+    assert report.metrics["line_lost_stopped_s"] > 10.0 and report.metrics["line_lost_in_view_s"] == 0.0
+    assert not any("lane line was in the camera's view" in f for f in report.failures)
+    # on its lane but with colour limits no pixel meets: stopped with both lines in view
+    sc = scenario(0.0, search={"enabled": False})
+    sc["config"]["lane"] = {"lab_min": [0, 0, 250], "lab_max": [1, 1, 255], "white_lab_min": [0, 0, 0],
+                            "white_lab_max": [1, 1, 1]}
+    sc["time_limit_s"] = 5
+    report, reasons = run(sc)
+    assert report.metrics["line_lost_in_view_s"] == pytest.approx(report.metrics["line_lost_stopped_s"], abs=0.05)
+    assert report.metrics["line_lost_in_view_s"] > 3.0
+    assert "ended stopped for a lost line while a lane line was in the camera's view" in report.failures

@@ -44,6 +44,27 @@ STALL_PROGRESS_M = 0.05
 LANE_MODES = {Mode.LANE.value, Mode.SLOW.value, Mode.RED_STOP.value, Mode.TURN_RIGHT.value}
 #: Modes in which the robot should be making progress along the route.
 _DRIVING_MODES = {Mode.LANE.value, Mode.SLOW.value, Mode.TURN_RIGHT.value}
+#: A lane line counts as in the camera's view when its paint lies in the image no further than
+#: this from the camera (the default look-ahead of road perception, ``lane.scan_far_m``).
+IN_VIEW_M = 1.0
+#: The lines' paint is sampled every this many metres along the route for that test.
+LINE_STEP_M = 0.01
+
+
+def lane_line_points(world: World) -> np.ndarray:
+    """Points (Nx3, on the ground) of the paint of the route's two lane lines: the yellow on
+    its left (without its dash gaps) and the white on its right."""
+    route = world.route
+    s = np.arange(0.0, route.length_m, LINE_STEP_M)
+    half = world.lane_width_m / 2.0
+    s_yellow = s
+    if world.yellow_dash_m is not None:
+        dash, gap = world.yellow_dash_m
+        s_yellow = s[np.mod(s, dash + gap) < dash]
+    xl, yl = route.to_world(s_yellow, np.full(len(s_yellow), half))
+    xr, yr = route.to_world(s, np.full(len(s), -half))
+    x, y = np.concatenate([xl, xr]), np.concatenate([yl, yr])
+    return np.column_stack([x, y, np.zeros_like(x)])
 
 
 def camera_spec_of(sc: Scenario) -> CameraSpec:
@@ -128,6 +149,12 @@ class SimSession(SourceBase, ChassisBase):
         self.lateral_m = 0.0
         self.progress_m = 0.0
         self._stall_mark = (0.0, 0.0)  # (progress m, t s) when it last moved on or stopped on purpose
+        #: Frames the core stood stopped for a lost line, those of them with a lane line in the
+        #: camera's view, and whether the latest frame was one of those.
+        self.lost_frames = 0
+        self.lost_in_view_frames = 0
+        self.lost_in_view_now = False
+        self._line_points: np.ndarray | None = None
 
     # -- chassis -------------------------------------------------------------------------
     def send(self, cmd: Twist) -> None:
@@ -191,9 +218,29 @@ class SimSession(SourceBase, ChassisBase):
             if self.t_s - self.parked_since_s >= sc.end.parked_hold_s:
                 self.ended_by = "parked"
 
+    def line_in_view(self) -> bool:
+        """Whether paint of the route's lane lines lies in the latest frame's image within
+        :data:`IN_VIEW_M` of the camera."""
+        if self._line_points is None:
+            self._line_points = lane_line_points(self.world)
+        pose, pts = self.view_pose, self._line_points
+        near = np.hypot(pts[:, 0] - pose.x_m, pts[:, 1] - pose.y_m) <= IN_VIEW_M
+        if not near.any():
+            return False
+        uv, z = self.camera.project_points(pose, pts[near])
+        cam = self.camera
+        inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height_px)
+        return bool(inside.any())
+
     def observe(self, rec: StepRecord) -> None:
-        """Run-loop sink: learn the mode the core is in (for metrics and the end condition)."""
+        """Run-loop sink: learn the mode the core is in (for metrics and the end condition),
+        and count the frames it stood stopped for a lost line (with a line in view or not)."""
         self.mode = rec.state.mode.value
+        self.lost_in_view_now = False
+        if rec.cmd.is_zero() and rec.debug.reason.startswith("line lost"):
+            self.lost_frames += 1
+            self.lost_in_view_now = self.line_in_view()
+            self.lost_in_view_frames += self.lost_in_view_now
         if self.samples:
             self.samples[-1].mode = self.mode
         if self.mode == Mode.PARKED.value and self.parked_since_s is None:
@@ -349,6 +396,10 @@ def score(session: SimSession, scenario: Scenario, transitions: tuple[Transition
         "distance_m": _r(prog.distance_m, 3),
         "survival_time_s": _r(surv.time_s, 2),
         "red_light_violations": 0,
+        # stood stopped for a lost line (waiting, searching on the spot, given up), and of
+        # that the time a lane line was in the camera's view
+        "line_lost_stopped_s": _r(session.lost_frames * session.dt_s, 2),
+        "line_lost_in_view_s": _r(session.lost_in_view_frames * session.dt_s, 2),
     }
     failures: list[str] = []
     ex = scenario.expect
@@ -388,6 +439,8 @@ def score(session: SimSession, scenario: Scenario, transitions: tuple[Transition
         failures.append("left the road")
     if session.ended_by == "stalled":
         failures.append(f"stalled: no progress for {STALL_S:g} s")
+    if session.lost_in_view_now and session.ended_by in ("stalled", "time limit"):
+        failures.append("ended stopped for a lost line while a lane line was in the camera's view")
     if session.ended_by == "time limit" and (scenario.end.s_m is not None or ex.park_inside):
         failures.append("ran out of time")
     kinds = [event_kind(t) for t in transitions]

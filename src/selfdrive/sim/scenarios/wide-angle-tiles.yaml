@@ -25,11 +25,6 @@ world:
     - {straight: 0.3}
     - {arc: {radius_m: 0.2, angle_deg: 90}}
 camera: {hfov_deg: 91, height_m: 0.11, pitch_deg: 19}
-known_failure: >
-  60 s and 8.1 m without a departure, median lateral error 1.9 mm, RMS 1.5 cm, but a p95 of
-  5.6 cm (target 4 cm): in the R 0.2 m right curve the dashed outer line runs across the
-  camera's rows and is found in few of them (road perception scans rows only), so the robot
-  runs wide there for a few seconds.
 config:
   camera: {hfov_deg: 91, height_m: 0.11, pitch_deg: 19}
   lane: {width_m: 0.22}
