@@ -107,7 +107,9 @@ def test_the_corner_where_the_right_line_turns_away(seed):
     assert len(got) >= 3, got
     along = np.median([g_[0] for g_ in got])
     radius = np.median([g_[1] for g_ in got])
-    assert abs(along) < 0.015
+    # a dashed left line gives the polyline the right line is measured against fewer points
+    # (the driver takes the median of the frames that confirm a corner)
+    assert abs(along) < (0.03 if g.meta["dashed"] else 0.015)
     assert radius == pytest.approx(r_true, rel=0.1)
 
 

@@ -13,6 +13,10 @@ At a junction with a road to the right, the lane's left line carries on while it
 - or, when the right line stops well short of the left one with nothing falling away, the
   corner is its end (the radius is then unknown).
 
+The right line must be seen from the near ground on, as the left one is: a white line that
+first shows farther out is another piece of road (seen past a bend whose own inner line is
+out of view), even where it happens to run a lane's width from the left line.
+
 Where the lane itself bends right (tighter than a 2 m radius), its inner line leaves the view
 on the right as the robot drives and would look like one falling away: no corner is reported
 there, so junctions inside right bends are not found (the sign reactions then give the armed
@@ -39,6 +43,10 @@ BESIDE_M = 0.006
 LEFT_BEYOND_M = 0.1
 #: A lane bending right tighter than this (1/m, a 2 m radius) shows no corners.
 MAX_RIGHT_BEND_1PM = 0.5
+#: The right line must be seen from at most this much farther out than the left one: the edge
+#: of the lane is seen from the nearest ground on (a line first seen farther out, in a bend
+#: whose own inner line is out of view, is another piece of road).
+RIGHT_START_M = 0.1
 #: The lane's width is measured on the right line's nearest this many points.
 NEAR_POINTS = 4
 #: The right line counts as ending when the left one runs on at least this much farther.
@@ -64,6 +72,8 @@ def right_corner(road: RoadObservation | None) -> Corner | None:
     left = road.left
     pts = road.right.points_m
     if len(left.points_m) < 4 or len(pts) < NEAR_POINTS + 1:
+        return None
+    if pts[0][0] - min(p[0] for p in left.points_m) > RIGHT_START_M:
         return None
     # each right point's distance from the left line as painted (its points joined), not from
     # a fit: in a bend both lines turn and the distance stays the lane's width; at a junction
