@@ -207,3 +207,39 @@ def test_without_any_memory_the_robot_coasts_line_lost_s_then_stops():
 def test_the_look_ahead_follows_the_camera_unless_configured(configured, near_m, reach_m):
     law = GeometricLaw(config_from_dict({"steering": {"lookahead_m": configured}}))
     assert law.reach_m(near_m) == pytest.approx(reach_m)
+
+
+def _two_lines(left_y_m: float, right_y_m: float) -> LaneObservation:
+    """Road perception's observation of two straight lines at these offsets (points every 3 cm)."""
+    from selfdrive.perception.road import road_from_lines, scan_geometry
+
+    geo = scan_geometry(CFG.camera, CFG.lane, 640, 480)
+    x = np.arange(0.32, 0.95, 0.03)
+    u, v, _ = geo.model.ground_to_pixels(x, np.full_like(x, left_y_m))
+    ur, vr, _ = geo.model.ground_to_pixels(x, np.full_like(x, right_y_m))
+    road = road_from_lines({"yellow": (x, np.full_like(x, left_y_m), u, v),
+                            "white": (x, np.full_like(x, right_y_m), ur, vr)}, CFG.lane, geo)
+    return LaneObservation(True, -1.0, -1.0, 0.0, (), 640, 480, road)
+
+
+def test_a_white_line_inside_the_lane_does_not_narrow_it_until_the_road_itself_narrows():
+    state, t = GeometricState(), 0.0
+    for _ in range(30):  # 1 s on a 0.40 m lane, centred
+        state = LAW.follow(state, _two_lines(0.20, -0.20), 0.15, t, 0.005).state
+        t += 1 / 30
+    assert state.width_m == pytest.approx(0.40, abs=0.002)
+    # a parking bay's inner side 0.28 m right of the yellow line: measured as a 0.28 m lane
+    # (within road perception's plausibility) it would put the centre 6 cm left
+    bay = _two_lines(0.20, -0.08)
+    assert bay.road.width_measured and bay.road.width_m == pytest.approx(0.28, abs=0.002)
+    for _ in range(60):  # 0.3 m of driving beside it
+        out = LAW.follow(state, bay, 0.15, t, 0.005)
+        state, t = out.state, t + 1 / 30
+    assert state.width_m == pytest.approx(0.40, abs=0.002)  # not learnt
+    assert out.target_m is not None and out.target_m[1] == pytest.approx(0.0, abs=0.003)  # the centre kept
+    # the narrower road holding for WIDTH_ADAPT_M is the road's own width: learnt
+    for _ in range(int(1.5 / 0.005) + 40):
+        out = LAW.follow(state, bay, 0.15, t, 0.005)
+        state, t = out.state, t + 1 / 30
+    assert state.width_m == pytest.approx(0.28, abs=0.005)
+    assert out.target_m[1] == pytest.approx(0.06, abs=0.004)

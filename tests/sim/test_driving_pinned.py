@@ -6,7 +6,8 @@ The pinned values are what ``selfdrive sim --no-video`` reported before those ch
 rounded as report.json rounds them; the command stream hashed at telemetry's rounding). Change
 them only with a change that is meant to change the driving, say so in its commit, and print
 the new ones with ``python tests/sim/test_driving_pinned.py``. (Re-pinned when the sign reactions
-came to act on the ground, issue 11, with issue 16's speed cap and look-ahead.)
+came to act on the ground, issue 11, with issue 16's speed cap and look-ahead; and when the
+lane law started over at the right turn, its memory of the road left behind being stale.)
 """
 
 from __future__ import annotations
@@ -21,19 +22,21 @@ from selfdrive.sim.runner import run_scenario
 from selfdrive.sim.scenario import load_scenario
 from selfdrive.types import CLASS_NAMES
 
-PINNED = {'oracle': {'frames': 1588,
+PINNED = {'oracle': {'frames': 1587,
             'ended_by': 'parked',
             'success': True,
-            'metrics': {'rms_lateral_error_m': 0.0062,
-                        'max_lateral_error_m': 0.0243,
+            'metrics': {'rms_lateral_error_m': 0.0069,
+                        'max_lateral_error_m': 0.0274,
                         'median_lateral_error_m': 0.0011,
-                        'p95_lateral_error_m': 0.0184,
-                        'rms_heading_error_deg': 1.18,
+                        'p95_lateral_error_m': 0.021,
+                        'rms_heading_error_deg': 1.31,
                         'lane_departures': 0,
                         'time_out_of_lane_s': 0.0,
                         'distance_m': 6.019,
-                        'survival_time_s': 52.93,
+                        'survival_time_s': 52.9,
                         'red_light_violations': 0,
+                        'line_lost_stopped_s': 0.0,
+                        'line_lost_in_view_s': 0.0,
                         'stop_before_line_m': 0.198,
                         'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
                         'right_turn_taken': True},
@@ -43,26 +46,28 @@ PINNED = {'oracle': {'frames': 1588,
                        [19.433, 'crosswalk_done'],
                        [35.667, 'right_turn'],
                        [38.6, 'right_turn_done'],
-                       [46.9, 'park_start'],
-                       [51.9, 'parked']],
+                       [46.933, 'park_start'],
+                       [51.867, 'parked']],
             'park': {'inside': True,
-                     'lateral_error_m': 0.0024,
-                     'longitudinal_error_m': 0.0053,
-                     'heading_error_deg': 0.04},
-            'commands_sha256': '320be96a664bdc8aaa290c0c78fc2bbe3b2bad54d716cdb95fdcb839d16ffb06'},
- 'model': {'frames': 1588,
+                     'lateral_error_m': 0.0023,
+                     'longitudinal_error_m': 0.0055,
+                     'heading_error_deg': 0.03},
+            'commands_sha256': '23c7345d668a5ac5975da1915a9bd5c3db7d47d43f91f7f99ce5d0461402a8a6'},
+ 'model': {'frames': 1590,
            'ended_by': 'parked',
            'success': True,
-           'metrics': {'rms_lateral_error_m': 0.0053,
-                       'max_lateral_error_m': 0.0209,
+           'metrics': {'rms_lateral_error_m': 0.0059,
+                       'max_lateral_error_m': 0.0235,
                        'median_lateral_error_m': 0.0011,
-                       'p95_lateral_error_m': 0.0158,
-                       'rms_heading_error_deg': 1.22,
+                       'p95_lateral_error_m': 0.0178,
+                       'rms_heading_error_deg': 1.32,
                        'lane_departures': 0,
                        'time_out_of_lane_s': 0.0,
                        'distance_m': 6.019,
-                       'survival_time_s': 52.93,
+                       'survival_time_s': 53.0,
                        'red_light_violations': 0,
+                       'line_lost_stopped_s': 0.0,
+                       'line_lost_in_view_s': 0.0,
                        'stop_before_line_m': 0.198,
                        'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
                        'right_turn_taken': True},
@@ -73,12 +78,12 @@ PINNED = {'oracle': {'frames': 1588,
                       [35.733, 'right_turn'],
                       [38.567, 'right_turn_done'],
                       [46.933, 'park_start'],
-                      [51.9, 'parked']],
+                      [51.967, 'parked']],
            'park': {'inside': True,
-                    'lateral_error_m': 0.0024,
-                    'longitudinal_error_m': 0.0054,
-                    'heading_error_deg': 0.03},
-           'commands_sha256': 'e5799b2561da26c62d18fac858cb78cb369e5b81b62784ac00883e34b8b42d99'}}
+                    'lateral_error_m': 0.0025,
+                    'longitudinal_error_m': 0.0055,
+                    'heading_error_deg': 0.05},
+           'commands_sha256': 'd102cd5b8f6eafa3dc5c0fe53383b1dec6464883c98d3ad5716743ac4f0a7c66'}}
 
 
 def drive(kind: str) -> dict:

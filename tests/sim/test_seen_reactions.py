@@ -154,3 +154,15 @@ def test_the_park_finds_the_slot_wherever_it_is_painted(shift_m, across_m):
     report, *_ = run(sc)
     assert report.success, report.failures
     assert abs(report.park["longitudinal_error_m"]) <= 0.02
+
+
+@pytest.mark.parametrize("dash", [(0.105, 0.115), (0.044, 0.039)])
+def test_after_the_turn_a_dashed_lane_is_kept_with_what_was_seen_of_the_new_road(dash):
+    # the arc is driven without the lane law: what it remembered of the road before the turn
+    # (the dashed line's points) must not place the new lane (generated missions 040, 042)
+    sc = junction(0.7, 0.36)
+    sc["world"]["yellow_dash"] = {"dash_m": dash[0], "gap_m": dash[1]}
+    sc["end"]["s_m"] = round(sc["end"]["s_m"] + 0.6, 3)
+    sc["expect"]["max_lateral_error_m"] = 0.04
+    report, *_ = run(sc)
+    assert report.success, report.failures

@@ -361,6 +361,11 @@ class Driver:
             nonlocal state
             transitions.append(Transition(t_s, state.mode, to, reason, cause))
             state = dataclasses.replace(state, mode=to, mode_since_s=t_s)
+            if to is Mode.TURN_RIGHT:
+                # the arc is driven without the lane law: what it remembers of the road it
+                # leaves (line points, curvatures, carried by its own commands) is stale once
+                # it follows the new road; the lane width is kept
+                state = dataclasses.replace(state, law=self.law.reset(state.law))
 
         def note(cause: Cause, reason: str) -> None:
             events.append(CueEvent(t_s, cause, reason))

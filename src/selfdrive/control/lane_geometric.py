@@ -49,7 +49,7 @@ from selfdrive.config import Config
 from selfdrive.control import search
 from selfdrive.control.lane_law import LawOutput
 from selfdrive.perception import line_track
-from selfdrive.perception.road import NEAR_SPAN_M, observe_road, scan_geometry
+from selfdrive.perception.road import NEAR_SPAN_M, observe_road, one_line, scan_geometry
 from selfdrive.types import STOP, LaneObservation, PathFit, Twist
 
 #: Time constant of the measured lane width's smoothing (seconds): many frames, so one
@@ -68,6 +68,13 @@ PROFILE_STEP_M = 0.01
 #: as the view allows (pure pursuit follows a curve the closer, the shorter its look-ahead),
 #: with the pursued point among the near fit's points rather than at their end.
 LOOKAHEAD_PAST_NEAR_M = 0.04
+#: Both lines give a width this far (as a fraction) from the learnt one: the right line is
+#: likely not the lane's edge (the inner side of a parking bay that overlaps the lane, a
+#: marking of another road) and the lane is kept by the left line and the learnt width ...
+WIDTH_JUMP_FRAC = 0.1
+#: ... unless the new width holds while the robot drives this far (longer than a parking bay
+#: and the view ahead of it): then the road itself changed width.
+WIDTH_ADAPT_M = 1.5
 #: A right turn hands back once the lane ahead runs within this angle of the robot's heading
 #: (the turn's last few degrees are then driven by lane keeping).
 REACQUIRE_HEADING_DEG = 10.0
@@ -94,6 +101,9 @@ class GeometricState:
     #: The lost-line search and the lines' points remembered across frames.
     search: search.SearchState = field(default_factory=search.SearchState)
     lines: line_track.LineMemory = field(default_factory=line_track.LineMemory)
+    #: The odometer reading since which both lines have given a width far from the learnt one
+    #: (None: they agree).
+    width_jump_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,6 +213,7 @@ class GeometricLaw:
             geo = scan_geometry(self.cfg.camera, self.cfg.lane, lane.width_px, lane.height_px)
             lines, lane = line_track.fill(state.lines, lane, self.cfg.lane, geo)
             state = replace(state, lines=lines)
+            state, lane = self._check_width(state, lane, geo, moved_m)
         road = lane.road
         if state.search.active:
             heading = None
@@ -241,6 +252,25 @@ class GeometricLaw:
         return LawOutput(state, Twist(v, 0.0, wz), f"lane keeping ({road.seen.value})",
                          measurement=p.kappa_1pm, target_m=p.target_m,
                          speed_cap_mps=cap if v < speed_mps - 1e-9 else None)
+
+    def _check_width(self, state: GeometricState, lane: LaneObservation, geo, moved_m: float
+                     ) -> tuple[GeometricState, LaneObservation]:
+        """The lane as the left line alone gives it while both lines measure a width far from
+        the learnt one (see :data:`WIDTH_JUMP_FRAC`), for up to :data:`WIDTH_ADAPT_M`."""
+        road = lane.road
+        learnt = state.width_m
+        if road is None or learnt is None or not road.width_measured or road.left is None:
+            return replace(state, width_jump_m=None), lane
+        if abs(road.width_m - learnt) <= WIDTH_JUMP_FRAC * learnt:
+            return replace(state, width_jump_m=None), lane
+        odo = state.odometer_m + moved_m
+        since = odo if state.width_jump_m is None else state.width_jump_m
+        state = replace(state, width_jump_m=since)
+        if odo - since >= WIDTH_ADAPT_M:
+            return state, lane  # the road's width changed: learn it
+        span = line_track.DASHED_NEAR_SPAN_M if state.lines.dashed("yellow") else NEAR_SPAN_M
+        left = one_line(road, "yellow", self.cfg.lane, geo, span)
+        return state, replace(lane, found=left.found, road=left)
 
     def reach_m(self, near_m: float) -> float:
         """The look-ahead for a camera whose nearest ground is ``near_m`` ahead: the configured

@@ -557,6 +557,20 @@ def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, n
     return RoadObservation(LinesSeen.NONE, None, None, None, lane_w, False, 0.0, False, crossings, range_m, geo.camera)
 
 
+def one_line(road: RoadObservation, colour: str, lane: LaneConfig, geo: ScanGeometry,
+             near_span_m: float = NEAR_SPAN_M) -> RoadObservation:
+    """``road`` seen by one of its lines only (``yellow``: the left, ``white``: the right), as
+    if the other were not in the frame."""
+    line = road.left if colour == "yellow" else road.right
+    if line is None or len(line.points_m) < MIN_POINTS:
+        return RoadObservation(LinesSeen.NONE, None, None, None, lane.width_m, False, 0.0, False, road.crossings_m,
+                               road.range_m, road.camera)
+    pm = np.asarray(line.points_m, np.float64)
+    px = np.asarray(line.pixels_px, np.float64)
+    return road_from_lines({colour: (pm[:, 0], pm[:, 1], px[:, 0], px[:, 1])}, lane, geo, road.crossings_m,
+                           near_span_m)
+
+
 def near_fit(
     lines: tuple[tuple[np.ndarray, np.ndarray, float], ...], near_m: float, span_m: float = NEAR_SPAN_M
 ) -> tuple[PathFit | None, float]:

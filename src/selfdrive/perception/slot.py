@@ -64,6 +64,11 @@ END_TOL_LINES = 2.0
 
 
 _CLOSE_KERNEL = np.ones((1, 3), np.uint8)
+#: A slot seen only in part is reported only within this angle of the robot's heading: one
+#: seen from inside the curve before its straight, at a larger angle, is cut by the image's
+#: side so that its sides are ambiguous (generated missions showed one placed 12 cm and 90 deg
+#: off); along the approach beside it the slot lies within a few degrees.
+PARTIAL_MAX_YAW_DEG = 20.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -397,7 +402,12 @@ def observe_slot(
     for cand in _candidates(mask, seen, bars, grid, slot, expect_right):
         if best is None or cand[0] > best[0]:
             best = cand
-    return None if best is None else best[1]
+    if best is None:
+        return None
+    obs = best[1]
+    if not (obs.length_measured and obs.width_measured) and abs(obs.yaw_rad) > math.radians(PARTIAL_MAX_YAW_DEG):
+        return None
+    return obs
 
 
 def _candidates(mask: np.ndarray, seen: np.ndarray, bars: list[_Bar], grid: _Grid, slot: SlotConfig,
