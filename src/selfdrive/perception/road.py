@@ -454,9 +454,17 @@ def _dense_geometry(cam: CameraConfig, lane: LaneConfig, width_px: int, height_p
 
 
 def _near_points(road: RoadObservation) -> int:
-    """How many points of the lines lie on the nearest ``NEAR_SPAN_M`` of the scanned ground."""
-    far = road.range_m[0] + NEAR_SPAN_M
-    return sum(sum(1 for x, _ in ln.points_m if x <= far) for ln in (road.left, road.right) if ln is not None)
+    """How many points of the lines lie on the nearest ``NEAR_SPAN_M`` of them (from the
+    nearest line point, as the near fit counts)."""
+    lines = [ln for ln in (road.left, road.right) if ln is not None and ln.points_m]
+    if not lines:
+        return 0
+    far = min(min(x for x, _ in ln.points_m) for ln in lines) + NEAR_SPAN_M
+    return sum(sum(1 for x, _ in ln.points_m if x <= far) for ln in lines)
+
+
+def _lines_found(road: RoadObservation) -> int:
+    return (road.left is not None) + (road.right is not None)
 
 
 def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
@@ -470,7 +478,11 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
     dense = _dense_geometry(geo.camera, lane, w, h)
     if len(dense.rows_px) <= len(geo.rows_px):
         return road
-    return _observe_rows(bgr, lane, dense)
+    denser = _observe_rows(bgr, lane, dense)
+    # the denser scan is kept only where it sees more: as many lines, more points near
+    if _lines_found(denser) >= _lines_found(road) and _near_points(denser) > _near_points(road):
+        return denser
+    return road
 
 
 def _observe_rows(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
