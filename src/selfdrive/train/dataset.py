@@ -9,14 +9,30 @@ of a light named by its lit lamp, the zebra of a crosswalk) in YOLO format, one
 ``class cx cy w h`` line (normalised to the image) per object, class indices in
 :data:`selfdrive.types.CLASS_NAMES` order.
 
+Three kinds of world: the default full-mission track (``mission_fraction``); mission worlds
+of :func:`selfdrive.sim.generate.generate_world` (``generated_fraction``), seen from along the
+lane centre a driving robot keeps, before their signs, lights and crosswalks and around the
+ends of their curves; and random tracks (the rest). Generated worlds are where a sign stands
+just after a curve and first comes into view cut by the image's right edge, big and close,
+never whole: a view the random tracks rarely give. Their seeds are
+``GENERATED_SEED_BASE + 1000 * seed + k`` (from 100000 up), so no evaluation suite's
+worlds (``selfdrive suite --generate N --seed S`` draws 32-bit hashes of S and the index)
+and no held-out set's worlds are trained on.
+
 Domain randomisation, per world: the route, which objects stand where (side of the road,
 distance from it, turned by up to 25 degrees, sign size, pole height) and the camera
 (height, pitch, field of view); per view: the robot's place and heading (0.3-2 m from the
 object it looks at, or anywhere on the default mission track), the light phase, shadows,
 the background above and around the mat, distractor shapes and look-alike signs (arrows
 pointing left or down, plain discs), partial occlusion of labelled objects, gain, colour
-cast, blur, motion blur, noise and JPEG quality. Objects less than ``min_visible`` inside
-the image or hidden by a nearer object are left unlabelled; they are rare and ambiguous.
+cast, blur, motion blur, noise and JPEG quality. Signs less than ``min_visible`` inside the
+image (lights: ``min_visible_light``) or hidden by a nearer object are left unlabelled.
+Signs are labelled down to a fifth in view: when driving, a sign beside a curve's exit is
+first seen that way, and the robot must know it then; a light's lit lamp may be the part
+out of view, so lights keep the stricter rule. ``edge_p`` of the views on generated and
+random worlds are *edge views*: the robot stands 0.2-1.8 m before a sign, turned (at most 35
+degrees off the road) so that the image's side cuts the sign with 18-70 % of its face in view;
+random poses gave about one such right sign in a hundred.
 
 Needs no torch. The same seed writes the same set.
 """
@@ -34,8 +50,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from selfdrive.errors import ConfigError
 from selfdrive.sim import textures
 from selfdrive.sim.camera import CameraSpec
+from selfdrive.sim.generate import generate_world
 from selfdrive.sim.oracle import OracleDetector
 from selfdrive.sim.render import (
     NEAR_M,
@@ -47,25 +65,37 @@ from selfdrive.sim.render import (
     faces_camera,
     upright_quads,
 )
-from selfdrive.sim.world import Crosswalk, Pose2D, Sign, TrafficLight, World
+from selfdrive.sim.world import Arc, Crosswalk, Pose2D, Sign, TrafficLight, World
 from selfdrive.sim.world import default_full_mission_spec as mission_spec
 from selfdrive.types import CLASS_NAMES
 
 WIDTH_PX, HEIGHT_PX = 640, 480
 #: Objects farther than this from the camera are not labelled (they are a few pixels big).
 LABEL_RANGE_M = 5.0
+#: Generated mission worlds of a set with seed ``seed`` have the world seeds
+#: ``GENERATED_SEED_BASE + 1000 * seed + k``, k = 0, 1, ...
+GENERATED_SEED_BASE = 100_000
 
 
 @dataclass(frozen=True, slots=True)
 class DatasetConfig:
     """What a generated set holds: ``count`` images from seed ``seed``; ``mission_fraction`` of
-    them on the default mission track, the rest on random worlds of ``views_per_world`` views."""
+    them on the default mission track, ``generated_fraction`` on generated mission worlds of
+    ``generated_views_per_world`` views each, the rest on random worlds of ``views_per_world``
+    views. A sign is labelled when at least ``min_visible`` of its face is in the image, a
+    light when ``min_visible_light`` of its housing is. ``edge_p`` of the views on generated
+    and random worlds are turned so that a sign is cut by the image's side (see
+    :func:`view_cut_by_edge`)."""
 
     count: int = 5000
     seed: int = 1
-    mission_fraction: float = 0.3
+    mission_fraction: float = 0.25
     views_per_world: int = 40
-    min_visible: float = 0.3
+    generated_fraction: float = 0.25
+    generated_views_per_world: int = 20
+    min_visible: float = 0.2
+    min_visible_light: float = 0.3
+    edge_p: float = 0.25
     min_side_px: float = 8.0
     background_p: float = 0.6
     distractor_p: float = 0.5
@@ -226,6 +256,136 @@ def view_on_mission(world: World, rng: np.random.Generator) -> tuple[Pose2D, flo
     return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
 
 
+def curve_ends_s(world: World) -> list[float]:
+    """Where each curve of the world's route ends (arc length, m)."""
+    s, ends = 0.0, []
+    for seg in world.route.segments:
+        s += seg.length_m
+        if isinstance(seg, Arc):
+            ends.append(s)
+    return ends
+
+
+def view_on_generated(world: World, rng: np.random.Generator) -> tuple[Pose2D, float]:
+    """A pose a robot driving a generated mission world has: before one of its objects (up to
+    2.2 m, down to beside it, where a sign leaves the image at its right edge), around the end
+    of a curve (from 1.2 m inside it to 0.6 m past it: a sign just after the curve comes into
+    view there, at the image's edge) or anywhere on the road."""
+    targets = [o for o in world.objects if isinstance(o, (Sign, TrafficLight, Crosswalk))]
+    ends = curve_ends_s(world)
+    pick = rng.random()
+    if targets and pick < 0.45:
+        obj = targets[int(rng.integers(len(targets)))]
+        s = _object_s(world, obj) - float(rng.uniform(0.05, 2.2))
+    elif ends and pick < 0.8:
+        s = ends[int(rng.integers(len(ends)))] + float(rng.uniform(-1.2, 0.6))
+    else:
+        s = float(rng.uniform(0.0, world.route.length_m))
+    s = min(max(s, 0.0), world.route.length_m)
+    pose = world.route.pose_at(s)
+    lateral = float(rng.normal(0.0, 0.04))
+    yaw = pose.yaw_rad + float(rng.normal(0.0, math.radians(6)))
+    x = pose.x_m - lateral * math.sin(pose.yaw_rad)
+    y = pose.y_m + lateral * math.cos(pose.yaw_rad)
+    return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
+
+
+#: Edge views: how much of the sign's face is in view (drawn uniformly) ...
+EDGE_VISIBLE_RANGE = (0.18, 0.7)
+#: ... how far before the sign the robot is (along the road, m) ...
+EDGE_BEFORE_RANGE_M = (0.2, 1.8)
+#: ... and how far the heading may turn from the road's to get it there (a robot in a curve
+#: or leaving one looks this far off the straight ahead).
+EDGE_MAX_TURN_DEG = 35.0
+
+
+def face_box_px(world: World, cam: CameraSpec, pose: Pose2D, sign: Sign) -> np.ndarray | None:
+    """The unclipped pixel box (x1, y1, x2, y2) of a sign's face, None when its back is turned
+    to the camera or it is not wholly in front of it."""
+    base = world.upright_pose(sign)
+    if not faces_camera(base, cam.position_world(pose)):
+        return None
+    uv, z = cam.project_points(pose, upright_quads(sign, base)[1][0])
+    if np.any(z < NEAR_M):
+        return None
+    return np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
+
+
+def share_in_view(world: World, cam: CameraSpec, pose: Pose2D, sign: Sign, right: bool) -> float | None:
+    """How much of the sign's face box lies left of the image's right side (``right``) or right
+    of its left side, unclipped (below 0 or above 1 when it is wholly out or beyond)."""
+    box = face_box_px(world, cam, pose, sign)
+    if box is None or box[2] - box[0] < 1.0:
+        return None
+    if right:
+        return float((cam.width_px - box[0]) / (box[2] - box[0]))
+    return float(box[2] / (box[2] - box[0]))
+
+
+def turn_to_edge(world: World, cam: CameraSpec, at: Pose2D, sign: Sign, right: bool, want: float) -> float | None:
+    """The turn (rad, left positive) from ``at`` that puts ``want`` of the sign's face in view at
+    the image's right or left side, within ``EDGE_MAX_TURN_DEG``; None if there is none."""
+
+    def share(turn_rad: float) -> float | None:
+        return share_in_view(world, cam, Pose2D(at.x_m, at.y_m, at.yaw_rad + turn_rad), sign, right)
+
+    # the share changes monotonically with the turn where the face is in front: bracket, bisect
+    turns = [float(t) for t in np.radians(np.linspace(-EDGE_MAX_TURN_DEG, EDGE_MAX_TURN_DEG, 29))]
+    shares = [share(t) for t in turns]
+    for k in range(len(turns) - 1):
+        a, b = shares[k], shares[k + 1]
+        if a is None or b is None or not min(a, b) <= want <= max(a, b):
+            continue
+        lo, hi, at_lo = turns[k], turns[k + 1], a
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            v = share(mid)
+            if v is None:
+                return None
+            if (v < want) == (at_lo < want):
+                lo, at_lo = mid, v
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+    return None
+
+
+def view_cut_by_edge(world: World, cam: CameraSpec, rng: np.random.Generator) -> tuple[Pose2D, float] | None:
+    """A pose on the road before one of the world's signs, turned so that the image's right
+    (three in four) or left side cuts the sign with a drawn share of its face in view.
+
+    The views a robot has of a sign beside the road just after a curve: it comes into view at
+    the image's side, big and close, and may never be seen whole. Random poses rarely give
+    them. None when no sign can be brought to the edge from the drawn places."""
+    signs = [o for o in world.objects if isinstance(o, Sign)]
+    if not signs:
+        return None
+    for _try in range(12):
+        sign = signs[int(rng.integers(len(signs)))]
+        s = _object_s(world, sign) - float(rng.uniform(*EDGE_BEFORE_RANGE_M))
+        s = min(max(s, 0.0), world.route.length_m)
+        road = world.route.pose_at(s)
+        lateral = float(rng.normal(0.0, 0.05))
+        at = Pose2D(road.x_m - lateral * math.sin(road.yaw_rad), road.y_m + lateral * math.cos(road.yaw_rad),
+                    road.yaw_rad)
+        right = bool(rng.random() < 0.75)
+        turn = turn_to_edge(world, cam, at, sign, right, float(rng.uniform(*EDGE_VISIBLE_RANGE)))
+        if turn is None:
+            continue
+        pose = Pose2D(at.x_m, at.y_m, at.yaw_rad + turn)
+        box = face_box_px(world, cam, pose, sign)
+        if box is None or box[3] - box[1] < 10.0:
+            continue  # too far to be labelled: draw again
+        return pose, float(rng.uniform(0.0, 30.0))
+    return None
+
+
+def generated_world(seed: int, k: int) -> World:
+    """Generated mission world ``k`` of a set with seed ``seed`` (its lights on their default
+    cycle, so views at random times see both colours)."""
+    return World.from_spec(generate_world(GENERATED_SEED_BASE + 1000 * seed + k, "mission").world_spec)
+
+
 def random_shadows(world: World, pose: Pose2D, rng: np.random.Generator) -> tuple[Shadow, ...]:
     shadows = []
     for _ in range(int(rng.integers(0, 3))):
@@ -303,7 +463,8 @@ def select_labels(
     cfg: DatasetConfig,
 ) -> np.ndarray:
     """Oracle boxes kept as labels ``[k, 5]`` (class, x1, y1, x2, y2): big enough, enough of
-    the object inside the image and not mostly hidden behind a nearer sign or light."""
+    the object inside the image (``cfg.min_visible`` of a sign's face, ``cfg.min_visible_light``
+    of a light's housing) and not mostly hidden behind a nearer sign or light."""
     index = {name: i for i, name in enumerate(CLASS_NAMES)}
     faces = [(dist, full) for _, dist, full, _ in regions if full is not None]
     rows = []
@@ -321,7 +482,8 @@ def select_labels(
             best = max(scored, key=lambda item: item[0], default=None)
             if best is not None and best[0] > 0.9:
                 _, dist, full = best
-                if _area(box) < cfg.min_visible * _area(full):
+                least = cfg.min_visible_light if name in ("red", "green") else cfg.min_visible
+                if _area(box) < least * _area(full):
                     continue
                 hidden = sum(_inter(other, box) for d, other in faces if d < dist - 1e-6)
                 if hidden > 0.5 * _area(box):
@@ -524,6 +686,12 @@ def render_sample(scene: SceneSet, pose: Pose2D, t_s: float, cfg: DatasetConfig,
     return Sample(image, labels, int(rng.integers(60, 96)))
 
 
+def _draw(rng: np.random.Generator, p: float) -> bool:
+    """True with probability ``p``; draws nothing when ``p`` is 0, so a set made with an option
+    off is the set the generator wrote before the option existed."""
+    return p > 0.0 and bool(rng.random() < p)
+
+
 def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, Any]:
     """Write ``cfg.count`` images and labels under ``out_dir``; returns the set's summary."""
     out = Path(out_dir)
@@ -531,22 +699,37 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
     (out / "labels").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     counts = np.zeros(len(CLASS_NAMES), dtype=int)
+    if cfg.mission_fraction + cfg.generated_fraction > 1.0 + 1e-9:
+        raise ConfigError(
+            f"Dataset mission_fraction {cfg.mission_fraction} and generated_fraction {cfg.generated_fraction} "
+            "add up to more than 1; lower one of them."
+        )
     n_mission = int(round(cfg.count * cfg.mission_fraction))
+    n_generated = min(int(round(cfg.count * cfg.generated_fraction)), cfg.count - n_mission)
     mission_world = World.from_spec(mission_spec())
     scene: SceneSet | None = None
     for k in range(cfg.count):
-        on_mission = k < n_mission
-        if on_mission:
+        if k < n_mission:
             if k % cfg.views_per_world == 0:
                 camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
                 scene = SceneSet(mission_world, camera)
             pose, t_s = view_on_mission(mission_world, rng)
+        elif k < n_mission + n_generated:
+            j = k - n_mission
+            if j % cfg.generated_views_per_world == 0:
+                # the suite drives generated worlds with the default camera: 40 % of them here
+                camera = CameraSpec() if rng.random() < 0.4 else random_camera(rng)
+                scene = SceneSet(generated_world(cfg.seed, j // cfg.generated_views_per_world), camera)
+            assert scene is not None
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if _draw(rng, cfg.edge_p) else None
+            pose, t_s = edge or view_on_generated(scene.world, rng)
         else:
-            if (k - n_mission) % cfg.views_per_world == 0:
+            if (k - n_mission - n_generated) % cfg.views_per_world == 0:
                 world = World.from_spec(random_world_spec(rng))
                 scene = SceneSet(world, random_camera(rng))
             assert scene is not None
-            pose, t_s = view_near_object(scene.world, rng)
+            edge = view_cut_by_edge(scene.world, scene.camera, rng) if _draw(rng, cfg.edge_p) else None
+            pose, t_s = edge or view_near_object(scene.world, rng)
         assert scene is not None
         sample = render_sample(scene, pose, t_s, cfg, rng)
         name = f"{k:06d}"
@@ -567,7 +750,7 @@ def generate(out_dir: str | Path, cfg: DatasetConfig, log=print) -> dict[str, An
         "images": cfg.count,
         "labels": dict(zip(CLASS_NAMES, counts.tolist(), strict=True)),
         "config": asdict(cfg),
-        "command": f"python -m selfdrive.train.dataset --out {out} --count {cfg.count} --seed {cfg.seed}",
+        "command": command_line(out, cfg),
     }
     (out / "meta.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -583,19 +766,40 @@ def yolo_lines(labels: np.ndarray) -> str:
     return "".join(line + "\n" for line in lines)
 
 
+def command_line(out: Path, cfg: DatasetConfig) -> str:
+    """The command that writes this set (options left at their defaults are not named)."""
+    default = DatasetConfig()
+    parts = [f"python -m selfdrive.train.dataset --out {out} --count {cfg.count} --seed {cfg.seed}"]
+    for key in ("mission_fraction", "generated_fraction", "views_per_world", "min_visible", "edge_p"):
+        if getattr(cfg, key) != getattr(default, key):
+            parts.append(f"--{key.replace('_', '-')} {getattr(cfg, key)}")
+    return " ".join(parts)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Render a labelled set for the sign detector.")
     parser.add_argument("--out", required=True, help="folder to write images/ and labels/ in")
     parser.add_argument("--count", type=int, default=5000)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--mission-fraction", type=float, default=0.3)
-    parser.add_argument("--views-per-world", type=int, default=40)
+    default = DatasetConfig()
+    parser.add_argument("--mission-fraction", type=float, default=default.mission_fraction,
+                        help="share of views on the default mission track")
+    parser.add_argument("--generated-fraction", type=float, default=default.generated_fraction,
+                        help="share of views on generated mission worlds (world seeds from 100000)")
+    parser.add_argument("--views-per-world", type=int, default=default.views_per_world)
+    parser.add_argument("--min-visible", type=float, default=default.min_visible,
+                        help="label a sign when at least this share of its face is in the image")
+    parser.add_argument("--edge-p", type=float, default=default.edge_p,
+                        help="share of views on generated and random worlds turned so a sign is cut by a side")
     args = parser.parse_args(argv)
     cfg = DatasetConfig(
         count=args.count,
         seed=args.seed,
         mission_fraction=args.mission_fraction,
+        generated_fraction=args.generated_fraction,
         views_per_world=args.views_per_world,
+        min_visible=args.min_visible,
+        edge_p=args.edge_p,
     )
     summary = generate(args.out, cfg, log=lambda m: print(m, flush=True))
     print(json.dumps(summary["labels"]))
