@@ -49,7 +49,7 @@ from selfdrive.config import Config
 from selfdrive.control import search
 from selfdrive.control.lane_law import LawOutput
 from selfdrive.perception import line_track
-from selfdrive.perception.road import NEAR_SPAN_M, observe_road, one_line, scan_geometry
+from selfdrive.perception.road import NEAR_SPAN_M, ScanGeometry, observe_road, one_line, scan_geometry
 from selfdrive.types import STOP, LaneObservation, PathFit, Twist
 
 #: Time constant of the measured lane width's smoothing (seconds): many frames, so one
@@ -70,7 +70,8 @@ PROFILE_STEP_M = 0.01
 LOOKAHEAD_PAST_NEAR_M = 0.04
 #: Both lines give a width this far (as a fraction) from the learnt one: the right line is
 #: likely not the lane's edge (the inner side of a parking bay that overlaps the lane, a
-#: marking of another road) and the lane is kept by the left line and the learnt width ...
+#: marking of another road) and the lane is kept by the left line and the learnt width (a
+#: measured width scatters by a few millimetres; 10 % is 4 cm of a 0.40 m lane) ...
 WIDTH_JUMP_FRAC = 0.1
 #: ... unless the new width holds while the robot drives this far (longer than a parking bay
 #: and the view ahead of it): then the road itself changed width.
@@ -253,16 +254,15 @@ class GeometricLaw:
                          measurement=p.kappa_1pm, target_m=p.target_m,
                          speed_cap_mps=cap if v < speed_mps - 1e-9 else None)
 
-    def _check_width(self, state: GeometricState, lane: LaneObservation, geo, moved_m: float
+    def _check_width(self, state: GeometricState, lane: LaneObservation, geo: ScanGeometry, moved_m: float
                      ) -> tuple[GeometricState, LaneObservation]:
         """The lane as the left line alone gives it while both lines measure a width far from
         the learnt one (see :data:`WIDTH_JUMP_FRAC`), for up to :data:`WIDTH_ADAPT_M`."""
         road = lane.road
         learnt = state.width_m
-        if road is None or learnt is None or not road.width_measured or road.left is None:
-            return replace(state, width_jump_m=None), lane
-        if abs(road.width_m - learnt) <= WIDTH_JUMP_FRAC * learnt:
-            return replace(state, width_jump_m=None), lane
+        if (road is None or learnt is None or not road.width_measured or road.left is None
+                or abs(road.width_m - learnt) <= WIDTH_JUMP_FRAC * learnt):
+            return (state if state.width_jump_m is None else replace(state, width_jump_m=None)), lane
         odo = state.odometer_m + moved_m
         since = odo if state.width_jump_m is None else state.width_jump_m
         state = replace(state, width_jump_m=since)
