@@ -17,7 +17,8 @@ from selfdrive.train.dataset import DatasetConfig, generate
 @pytest.fixture(scope="module")
 def rendered_set(tmp_path_factory):
     out = tmp_path_factory.mktemp("photos")
-    generate(out, DatasetConfig(count=8, seed=5, mission_fraction=1.0, views_per_world=8), log=None)
+    generate(out, DatasetConfig(count=8, seed=5, mission_fraction=1.0, generated_fraction=0.0, views_per_world=8),
+             log=None)
     return out
 
 
