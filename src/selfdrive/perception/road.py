@@ -17,6 +17,9 @@ The chain per frame:
    nearest, within a gate, or starts a new track if it lies where a line of that side
    would be for a robot in its lane. The longest track is the line. Crosswalk stripes,
    the parking slot's sides and other roads' lines form short or misplaced tracks and lose.
+   A frame whose tracks leave fewer than :data:`DENSE_BELOW_POINTS` points on the nearest
+   ``NEAR_SPAN_M`` of the lines is scanned again on rows twice as dense (kept where it sees
+   more): dashes that fall between rows, a tight curve that crosses the view in a few rows.
 4. **Fits.** Each line gets a straight-or-arc fit (:class:`~selfdrive.types.PathFit`).
    With both lines, one joint fit makes them concentric (one heading and curvature, two
    offsets), which measures the lane width; the centre is midway. When the joint fit does
