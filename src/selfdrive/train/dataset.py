@@ -247,13 +247,7 @@ def view_on_mission(world: World, rng: np.random.Generator) -> tuple[Pose2D, flo
         s = float(rng.uniform(0.0, world.route.length_m))
     if world.route.closed:
         s %= world.route.length_m
-    s = min(max(s, 0.0), world.route.length_m)
-    pose = world.route.pose_at(s)
-    lateral = float(rng.normal(0.0, 0.04))
-    yaw = pose.yaw_rad + float(rng.normal(0.0, math.radians(5)))
-    x = pose.x_m - lateral * math.sin(pose.yaw_rad)
-    y = pose.y_m + lateral * math.cos(pose.yaw_rad)
-    return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
+    return _driving_pose(world, s, 5.0, rng)
 
 
 def curve_ends_s(world: World) -> list[float]:
@@ -281,10 +275,16 @@ def view_on_generated(world: World, rng: np.random.Generator) -> tuple[Pose2D, f
         s = ends[int(rng.integers(len(ends)))] + float(rng.uniform(-1.2, 0.6))
     else:
         s = float(rng.uniform(0.0, world.route.length_m))
-    s = min(max(s, 0.0), world.route.length_m)
-    pose = world.route.pose_at(s)
+    return _driving_pose(world, s, 6.0, rng)
+
+
+def _driving_pose(world: World, s_m: float, yaw_sigma_deg: float, rng: np.random.Generator) -> tuple[Pose2D, float]:
+    """The lane-centre pose at ``s_m`` (clamped to the route), moved across by N(0, 4 cm) and
+    turned by N(0, ``yaw_sigma_deg``), and a random time for the lights."""
+    s_m = min(max(s_m, 0.0), world.route.length_m)
+    pose = world.route.pose_at(s_m)
     lateral = float(rng.normal(0.0, 0.04))
-    yaw = pose.yaw_rad + float(rng.normal(0.0, math.radians(6)))
+    yaw = pose.yaw_rad + float(rng.normal(0.0, math.radians(yaw_sigma_deg)))
     x = pose.x_m - lateral * math.sin(pose.yaw_rad)
     y = pose.y_m + lateral * math.cos(pose.yaw_rad)
     return Pose2D(x, y, yaw), float(rng.uniform(0.0, 30.0))
