@@ -6,8 +6,9 @@ The pinned values are what ``selfdrive sim --no-video`` reported before those ch
 rounded as report.json rounds them; the command stream hashed at telemetry's rounding). Change
 them only with a change that is meant to change the driving, say so in its commit, and print
 the new ones with ``python tests/sim/test_driving_pinned.py``. (Re-pinned when the sign reactions
-came to act on the ground, issue 11, with issue 16's speed cap and look-ahead; the model's
-entry alone when the shipped model was fine-tuned on signs cut by the image's side.)
+came to act on the ground, issue 11, with issue 16's speed cap and look-ahead; and when the
+lane law started over at the right turn, its memory of the road left behind being stale; the
+model's entry alone when the shipped model was fine-tuned on signs cut by the image's side.)
 """
 
 from __future__ import annotations
@@ -22,19 +23,21 @@ from selfdrive.sim.runner import run_scenario
 from selfdrive.sim.scenario import load_scenario
 from selfdrive.types import CLASS_NAMES
 
-PINNED = {'oracle': {'frames': 1588,
+PINNED = {'oracle': {'frames': 1587,
             'ended_by': 'parked',
             'success': True,
-            'metrics': {'rms_lateral_error_m': 0.0062,
-                        'max_lateral_error_m': 0.0243,
+            'metrics': {'rms_lateral_error_m': 0.0069,
+                        'max_lateral_error_m': 0.0274,
                         'median_lateral_error_m': 0.0011,
-                        'p95_lateral_error_m': 0.0184,
-                        'rms_heading_error_deg': 1.18,
+                        'p95_lateral_error_m': 0.021,
+                        'rms_heading_error_deg': 1.31,
                         'lane_departures': 0,
                         'time_out_of_lane_s': 0.0,
                         'distance_m': 6.019,
-                        'survival_time_s': 52.93,
+                        'survival_time_s': 52.9,
                         'red_light_violations': 0,
+                        'line_lost_stopped_s': 0.0,
+                        'line_lost_in_view_s': 0.0,
                         'stop_before_line_m': 0.198,
                         'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
                         'right_turn_taken': True},
@@ -44,26 +47,28 @@ PINNED = {'oracle': {'frames': 1588,
                        [19.433, 'crosswalk_done'],
                        [35.667, 'right_turn'],
                        [38.6, 'right_turn_done'],
-                       [46.9, 'park_start'],
-                       [51.9, 'parked']],
+                       [46.933, 'park_start'],
+                       [51.867, 'parked']],
             'park': {'inside': True,
-                     'lateral_error_m': 0.0024,
-                     'longitudinal_error_m': 0.0053,
-                     'heading_error_deg': 0.04},
-            'commands_sha256': '320be96a664bdc8aaa290c0c78fc2bbe3b2bad54d716cdb95fdcb839d16ffb06'},
+                     'lateral_error_m': 0.0023,
+                     'longitudinal_error_m': 0.0055,
+                     'heading_error_deg': 0.03},
+            'commands_sha256': '23c7345d668a5ac5975da1915a9bd5c3db7d47d43f91f7f99ce5d0461402a8a6'},
  'model': {'frames': 1589,
            'ended_by': 'parked',
            'success': True,
-           'metrics': {'rms_lateral_error_m': 0.0061,
-                       'max_lateral_error_m': 0.0241,
+           'metrics': {'rms_lateral_error_m': 0.0067,
+                       'max_lateral_error_m': 0.0266,
                        'median_lateral_error_m': 0.0011,
-                       'p95_lateral_error_m': 0.018,
-                       'rms_heading_error_deg': 1.19,
+                       'p95_lateral_error_m': 0.02,
+                       'rms_heading_error_deg': 1.29,
                        'lane_departures': 0,
                        'time_out_of_lane_s': 0.0,
-                       'distance_m': 6.02,
+                       'distance_m': 6.019,
                        'survival_time_s': 52.97,
                        'red_light_violations': 0,
+                       'line_lost_stopped_s': 0.0,
+                       'line_lost_in_view_s': 0.0,
                        'stop_before_line_m': 0.198,
                        'crosswalk_speed_mps': {'mean': 0.1, 'max': 0.1},
                        'right_turn_taken': True},
@@ -76,10 +81,10 @@ PINNED = {'oracle': {'frames': 1588,
                       [46.933, 'park_start'],
                       [51.933, 'parked']],
            'park': {'inside': True,
-                    'lateral_error_m': 0.0024,
-                    'longitudinal_error_m': 0.0056,
+                    'lateral_error_m': 0.0023,
+                    'longitudinal_error_m': 0.0054,
                     'heading_error_deg': 0.06},
-           'commands_sha256': 'ecfa945dfdc277ce281003448654b5f570b3db6e3e6e390e7e8fd71761f5cc69'}}
+           'commands_sha256': '848728c8bf1c548a9cdd2f66fcfb05f7ebe229ae16657a87df32fe0995b4590d'}}
 
 
 def drive(kind: str) -> dict:

@@ -17,6 +17,9 @@ The chain per frame:
    nearest, within a gate, or starts a new track if it lies where a line of that side
    would be for a robot in its lane. The longest track is the line. Crosswalk stripes,
    the parking slot's sides and other roads' lines form short or misplaced tracks and lose.
+   A frame whose tracks leave fewer than :data:`DENSE_BELOW_POINTS` points on the nearest
+   ``NEAR_SPAN_M`` of the lines is scanned again on rows twice as dense (kept where it sees
+   more): dashes that fall between rows, a tight curve that crosses the view in a few rows.
 4. **Fits.** Each line gets a straight-or-arc fit (:class:`~selfdrive.types.PathFit`).
    With both lines, one joint fit makes them concentric (one heading and curvature, two
    offsets), which measures the lane width; the centre is midway. When the joint fit does
@@ -30,7 +33,7 @@ It is pure: arrays and configs in, a frozen :class:`~selfdrive.types.LaneObserva
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import cv2
@@ -442,7 +445,50 @@ def observe_road(bgr: np.ndarray, lane: LaneConfig, cam: CameraConfig) -> LaneOb
     return LaneObservation(road.found, -1.0, -1.0, angle, (), w, h, road)
 
 
+#: The near fit needs this many points of the lane's lines on the nearest ``NEAR_SPAN_M`` of
+#: ground; a frame whose rows give fewer is scanned again on rows twice as dense.
+DENSE_BELOW_POINTS = ARC_POINTS + 1
+
+
+@lru_cache(maxsize=32)
+def _dense_geometry(cam: CameraConfig, lane: LaneConfig, width_px: int, height_px: int) -> ScanGeometry:
+    """The rows of :func:`scan_geometry` and the ones midway between them on the ground."""
+    return scan_geometry(cam, replace(lane, scan_rows=2 * lane.scan_rows - 1), width_px, height_px)
+
+
+def _near_points(road: RoadObservation) -> int:
+    """How many points of the lines lie on the nearest ``NEAR_SPAN_M`` of them (from the
+    nearest line point, as the near fit counts)."""
+    lines = [ln for ln in (road.left, road.right) if ln is not None and ln.points_m]
+    if not lines:
+        return 0
+    far = min(min(x for x, _ in ln.points_m) for ln in lines) + NEAR_SPAN_M
+    return sum(sum(1 for x, _ in ln.points_m if x <= far) for ln in lines)
+
+
+def _lines_found(road: RoadObservation) -> int:
+    return (road.left is not None) + (road.right is not None)
+
+
 def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
+    """Road perception on ``geo``'s rows; where they see too little of the lines near the
+    robot (a dashed line whose dashes fall between rows, a tight curve that takes the line
+    across the view within a few rows), on rows twice as dense."""
+    road = _observe_rows(bgr, lane, geo)
+    if _near_points(road) >= DENSE_BELOW_POINTS or len(geo.rows_px) < 2:
+        return road
+    h, w = bgr.shape[:2]
+    dense = _dense_geometry(geo.camera, lane, w, h)
+    if len(dense.rows_px) <= len(geo.rows_px):
+        return road
+    denser = _observe_rows(bgr, lane, dense)
+    # the denser scan is kept only where it sees more: as many lines, more points near
+    if _lines_found(denser) >= _lines_found(road) and _near_points(denser) > _near_points(road):
+        return denser
+    return road
+
+
+def _observe_rows(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObservation:
     none = RoadObservation(LinesSeen.NONE, None, None, None, lane.width_m, False, 0.0, False, (),
                            (geo.near_m, geo.far_m), geo.camera)
     n_rows = len(geo.rows_px)
@@ -524,6 +570,20 @@ def road_from_lines(found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, n
         return road(LinesSeen.RIGHT, None, right, right.fit.offset(lane_w / 2.0), lane_w, False, 0.7 * coverage,
                     False, ((wh[0], wh[1], lane_w / 2.0),))
     return RoadObservation(LinesSeen.NONE, None, None, None, lane_w, False, 0.0, False, crossings, range_m, geo.camera)
+
+
+def one_line(road: RoadObservation, colour: str, lane: LaneConfig, geo: ScanGeometry,
+             near_span_m: float = NEAR_SPAN_M) -> RoadObservation:
+    """``road`` seen by one of its lines only (``yellow``: the left, ``white``: the right), as
+    if the other were not in the frame."""
+    line = road.left if colour == "yellow" else road.right
+    if line is None or len(line.points_m) < MIN_POINTS:
+        return RoadObservation(LinesSeen.NONE, None, None, None, lane.width_m, False, 0.0, False, road.crossings_m,
+                               road.range_m, road.camera)
+    pm = np.asarray(line.points_m, np.float64)
+    px = np.asarray(line.pixels_px, np.float64)
+    return road_from_lines({colour: (pm[:, 0], pm[:, 1], px[:, 0], px[:, 1])}, lane, geo, road.crossings_m,
+                           near_span_m)
 
 
 def near_fit(
