@@ -152,15 +152,23 @@ def _limits(lane: LaneConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(row index, first column, end column exclusive) of every run of set pixels in a mask."""
     n, w = mask.shape
-    # one flat scan: each row framed by a zero on both sides, so starts and ends alternate
     padded = np.zeros((n, w + 2), np.uint8)
     padded[:, 1:-1] = mask
+    return _runs_framed(padded)
+
+
+def _runs_framed(padded: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_runs` of the mask ``padded[:, 1:-1]``, whose first and last columns are zero
+    (so a row's starts and ends alternate in one flat scan); columns count from the mask's."""
+    w2 = padded.shape[1]
     flat = padded.ravel()
     t = np.flatnonzero(flat[1:] != flat[:-1])  # the last unchanged pixel before each change
-    starts, ends = t[0::2] + 1, t[1::2] + 1
-    row = starts // (w + 2)
-    base = row * (w + 2) + 1
-    return row, starts - base, ends - base
+    starts = t[0::2]
+    starts += 1
+    row = starts // w2
+    base = row * w2
+    base += 1
+    return row, starts - base, t[1::2] + 1 - base
 
 
 def _scan(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -180,11 +188,12 @@ def _scan(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> tuple[np.ndar
     # numpy's strided copy or take, a fifth of INTER_AREA's box average)
     band = cv2.resize(smooth[:, : n_cols * step], (n_cols, n_rows), interpolation=cv2.INTER_NEAREST_EXACT)
     lab = cv2.cvtColor(band, cv2.COLOR_BGR2LAB)
-    masks = np.empty((2 * n_rows, n_cols), np.uint8)
+    # the masks framed by a zero column on both sides, as _runs_framed takes them
+    masks = np.zeros((2 * n_rows, n_cols + 2), np.uint8)
     lo_y, hi_y, lo_w, hi_w = _limits(lane)
-    cv2.inRange(lab, lo_y, hi_y, dst=masks[:n_rows])
-    cv2.inRange(lab, lo_w, hi_w, dst=masks[n_rows:])
-    r, c0, c1 = _runs(masks)
+    cv2.inRange(lab, lo_y, hi_y, dst=masks[:n_rows, 1:-1])
+    cv2.inRange(lab, lo_w, hi_w, dst=masks[n_rows:, 1:-1])
+    r, c0, c1 = _runs_framed(masks)
     keep = (c0 > 0) & (c1 < n_cols)
     if step < MIN_RUN_PX:
         keep &= (c1 - c0) * step >= MIN_RUN_PX
@@ -279,46 +288,39 @@ def _track_line(
     chain = _single_chain(rows, xs, ys, prior_y_m, start_gate)
     if chain is not None:
         return chain
-    members: list[list[int]] = []
-    last_x: list[float] = []
-    last_y: list[float] = []
-    slope: list[float] = []
+    gate_m, gate_per_m = TRACK_GATE_M, TRACK_GATE_PER_M
+    # a track: [last x, last y, slope, member indices]; all lists in the order they started
+    tracks: list[list] = []
     n = len(rows)
     i = 0
     while i < n:
         j = i + 1
         while j < n and rows[j] == rows[i]:
             j += 1
-        order = range(i, j) if j - i == 1 else sorted(range(i, j), key=lambda k: abs(ys[k] - prior_y_m))
-        taken = 0
+        order = (i,) if j - i == 1 else sorted(range(i, j), key=lambda k: abs(ys[k] - prior_y_m))
+        free = tracks[:]  # the tracks that have no run of this row yet
         for k in order:
-            x, y = xs[k], ys[k]
+            x, y, cost_add = xs[k], ys[k], extra[k]
             best, best_cost = -1, math.inf
-            for t in range(len(members)):
-                if taken >> t & 1:
-                    continue
-                dx = x - last_x[t]
-                err = abs(y - last_y[t] - slope[t] * dx)
-                if err <= TRACK_GATE_M + TRACK_GATE_PER_M * abs(dx) and err + extra[k] < best_cost:
-                    best, best_cost = t, err + extra[k]
+            for pos, tr in enumerate(free):
+                dx = x - tr[0]
+                err = abs(y - tr[1] - tr[2] * dx)
+                if err <= gate_m + gate_per_m * abs(dx) and err + cost_add < best_cost:
+                    best, best_cost = pos, err + cost_add
             if best >= 0:
-                dx = x - last_x[best]
+                tr = free.pop(best)
+                dx = x - tr[0]
                 if abs(dx) > 1e-6:
-                    slope[best] = (y - last_y[best]) / dx
-                last_x[best], last_y[best] = x, y
-                members[best].append(k)
-                taken |= 1 << best
-            elif abs(y - prior_y_m) <= start_gate and len(members) < MAX_TRACKS:
-                members.append([k])
-                last_x.append(x)
-                last_y.append(y)
-                slope.append(0.0)
-                taken |= 1 << (len(members) - 1)
+                    tr[2] = (y - tr[1]) / dx
+                tr[0], tr[1] = x, y
+                tr[3].append(k)
+            elif abs(y - prior_y_m) <= start_gate and len(tracks) < MAX_TRACKS:
+                tracks.append([x, y, 0.0, [k]])
         i = j
-    if not members:
+    if not tracks:
         return None
     # the longest; of equally long ones, the one that starts nearest to where the line should be
-    return max(members, key=lambda m: (len(m), -abs(ys[m[0]] - prior_y_m)))
+    return max((tr[3] for tr in tracks), key=lambda m: (len(m), -abs(ys[m[0]] - prior_y_m)))
 
 
 def _single_chain(rows: list[int], xs: list[float], ys: list[float], prior_y_m: float,
