@@ -77,3 +77,27 @@ def test_a_far_sighting_starts_its_own_landmark_and_a_used_one_stays_used():
     marks = lm.observe(marks, "right", [(1.01, 0.0, math.nan)], 1.1, 0.25)
     assert len(marks) == 2 and marks[0].used and len(marks[0].points) == 6
     assert lm.best(marks, "right", 4, 0.0, 0.05) is None  # the used one does not count again
+
+
+def test_a_sign_read_as_two_classes_counts_as_the_class_read_most():
+    """A go sign cut by the image's side read as park in 4 of 14 frames: the park landmark is
+    confirmed on its own, but outvoted where the same place was read as go more often."""
+    park = ()
+    for i in range(4):
+        park = lm.observe(park, "park", [(2.0, -0.3, math.nan)], i / 30, 0.25)
+    assert lm.best(park, "park", 4, 0.05, 0.05, rivals=("right", "go"), rival_gate_m=0.25) is not None
+    both = park
+    for i in range(10):
+        both = lm.observe(both, "go", [(2.0 + 0.003 * i, -0.3, math.nan)], 0.5 + i / 30, 0.25)
+    assert lm.best(both, "park", 4, 0.05, 0.05) is not None  # no rivals given: as before
+    assert lm.best(both, "park", 4, 0.05, 0.05, rivals=("right", "go"), rival_gate_m=0.25) is None
+    # the go readings elsewhere (beyond the gate) do not outvote it
+    apart = park
+    for i in range(10):
+        apart = lm.observe(apart, "go", [(3.0, -0.3, math.nan)], 0.5 + i / 30, 0.25)
+    assert lm.best(apart, "park", 4, 0.05, 0.05, rivals=("right", "go"), rival_gate_m=0.25) is not None
+    # and the class read most wins: more park than go readings confirm the park
+    more = both
+    for i in range(12):
+        more = lm.observe(more, "park", [(2.0, -0.3, math.nan)], 1.0 + i / 30, 0.25)
+    assert lm.best(more, "park", 4, 0.05, 0.05, rivals=("right", "go"), rival_gate_m=0.25) is not None

@@ -118,3 +118,16 @@ def test_odometry_follows_the_commands():
     odom = steps[-1][0].seen.odom
     # one second at cruise speed, nearly straight
     assert math.hypot(odom.x_m, odom.y_m) == pytest.approx(driver.cfg.steering.cruise_speed_mps * 1.0, rel=0.05)
+
+
+def test_a_sign_read_mostly_as_go_does_not_arm_a_turn_where_it_was_also_read_as_right():
+    """The same box, read as right in a third of the frames and as go in the others (a sign
+    cut by the image's side), never arms the turn; read as right throughout, it does."""
+    real = OracleDetector(WORLD).detect(WORLD.route.pose_at(0.5), 0.0)
+    box = next(d for d in real if d.class_name == "right")
+    as_go = Detection("go", box.box_px, box.score)
+    mixed = [(box,) if i % 3 == 0 else (as_go,) for i in range(30)]
+    steps = drive(Driver(Config()), mixed)
+    assert not [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]
+    steps = drive(Driver(Config()), [(box,)] * 30)
+    assert [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]

@@ -142,10 +142,24 @@ def observe(
     return tuple(out)
 
 
-def best(marks: tuple[Landmark, ...], kind: str, hits: int, confirm_s: float, spread_m: float) -> Landmark | None:
-    """The confirmed, unused landmark of ``kind`` seen most often (None if none is confirmed)."""
-    good = [m for m in marks if m.kind == kind and not m.used and m.confirmed(hits, confirm_s, spread_m)]
+def best(marks: tuple[Landmark, ...], kind: str, hits: int, confirm_s: float, spread_m: float,
+         rivals: tuple[str, ...] = (), rival_gate_m: float = 0.0) -> Landmark | None:
+    """The confirmed, unused landmark of ``kind`` seen most often (None if none is confirmed).
+
+    With ``rivals`` (other classes the same thing may be taken for), a landmark is not
+    counted while a landmark of a rival kind within ``rival_gate_m`` of it has been seen at
+    least as often: one sign read as two classes is the class it was read as most."""
+    good = [m for m in marks if m.kind == kind and not m.used and m.confirmed(hits, confirm_s, spread_m)
+            and not _outvoted(m, marks, rivals, rival_gate_m)]
     return max(good, key=lambda m: len(m.points)) if good else None
+
+
+def _outvoted(m: Landmark, marks: tuple[Landmark, ...], rivals: tuple[str, ...], gate_m: float) -> bool:
+    if not rivals:
+        return False
+    mx, my = m.position
+    return any(r.kind in rivals and len(r.points) >= len(m.points) and math.dist(r.position, (mx, my)) <= gate_m
+               for r in marks)
 
 
 def mark_used(marks: tuple[Landmark, ...], used: Landmark) -> tuple[Landmark, ...]:

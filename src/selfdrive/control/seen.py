@@ -123,7 +123,7 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
     odom = st.odom
     marks = st.marks
     if seen is not None:
-        for kind in ("right", "park", "crosswalk"):
+        for kind in ("right", "park", "go", "crosswalk"):
             pts = []
             for s in seen:
                 if s.kind != kind:
@@ -171,9 +171,15 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
     return dataclasses.replace(st, marks=tuple(m for m in marks if keep(m)))
 
 
+#: The sign classes one sign may be read as (a sign cut by the image's side, or far away, shows
+#: the blue disc of any of them): a sign's landmark counts only if its class was read most.
+SIGN_KINDS = ("right", "park", "go")
+
+
 def confirmed(st: SeenState, cfg: Config, kind: str) -> Landmark | None:
     sc = cfg.signs
-    return lm.best(st.marks, kind, sc.cue_hits, sc.cue_confirm_s, sc.cue_spread_m)
+    rivals = tuple(k for k in SIGN_KINDS if k != kind) if kind in SIGN_KINDS else ()
+    return lm.best(st.marks, kind, sc.cue_hits, sc.cue_confirm_s, sc.cue_spread_m, rivals, sc.cue_gate_m)
 
 
 def stop_line(st: SeenState, cfg: Config) -> tuple[tuple[float, float], float] | None:
