@@ -196,3 +196,47 @@ def test_a_generated_scenario_survives_a_yaml_file_round_trip(tmp_path):
 def test_unknown_kinds_and_vehicles_are_refused(kind, vehicle, message):
     with pytest.raises(ConfigError, match=message):
         G.generate_world(0, kind, vehicle=vehicle)
+
+
+def whole_in_view_m(world: World, sign: Sign, step_m: float = 0.01) -> float:
+    """Travel along the lane centre (the 1.5 m before the sign) with the sign's whole face in the
+    default camera's image."""
+    from selfdrive.sim.camera import CameraSpec
+    from selfdrive.train.dataset import share_in_view
+
+    cam = CameraSpec()
+    seen = 0
+    for s in np.arange(max(0.0, sign.s_m - 1.5), sign.s_m, step_m):
+        pose = world.route.pose_at(float(s))
+        right, left = share_in_view(world, cam, pose, sign, True), share_in_view(world, cam, pose, sign, False)
+        seen += right is not None and left is not None and right >= 1.0 and left >= 1.0
+    return seen * step_m
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_camera_sees_the_right_sign_whole_before_it_reaches_it(seed):
+    """However sharp the curve before it, the right sign stands far enough along its straight
+    for the default camera to see its whole face for 0.2 m of travel."""
+    w = World.from_spec(G.generate_world(seed, "mission").world_spec)
+    right = next(o for o in w.objects_of(Sign) if o.class_name == "right")
+    assert whole_in_view_m(w, right) >= G.SIGN_SEEN_TRAVEL_M - 0.011
+
+
+def test_version_4_draws_its_worlds_as_before_where_a_sign_could_go_unseen():
+    """Suite seed 2027's world 38 of version 4: the right sign 0.52 m after a right curve of
+    133 deg, never whole in the camera's view; version 5 draws the same course with a longer
+    lead, and lane worlds are the same in both versions."""
+    seed = G.world_seed(2027, 38)
+    old = G.generate_world(seed, "mission", version=4)
+    assert old.scenario["meta"]["generator_version"] == 4 and old.meta["sign_to_intersection_m"] == pytest.approx(1.337, abs=1e-3)
+    w = World.from_spec(old.world_spec)
+    right = next(o for o in w.objects_of(Sign) if o.class_name == "right")
+    assert whole_in_view_m(w, right) == 0.0
+    new = G.generate_world(seed, "mission")
+    assert new.scenario["meta"]["generator_version"] == G.GENERATOR_VERSION == 5
+    w5 = World.from_spec(new.world_spec)
+    right5 = next(o for o in w5.objects_of(Sign) if o.class_name == "right")
+    assert whole_in_view_m(w5, right5) >= G.SIGN_SEEN_TRAVEL_M - 0.011
+    assert G.generate_world(7, "lane", version=4).world_spec == G.generate_world(7, "lane").world_spec
+    with pytest.raises(ConfigError, match="Generator version 3"):
+        G.generate_world(seed, "mission", version=3)

@@ -61,7 +61,7 @@ def test_the_old_rule_is_an_option():
 
 def test_generated_worlds_come_from_seeds_above_the_base_apart_per_set_seed():
     world = generated_world(seed=2, k=3)
-    want = World.from_spec(generate_world(GENERATED_SEED_BASE + 2003, "mission").world_spec)
+    want = World.from_spec(generate_world(GENERATED_SEED_BASE + 2003, "mission", version=4).world_spec)
     assert world.route.length_m == pytest.approx(want.route.length_m)
     other = generated_world(seed=1001, k=3)  # the held-out set's worlds are others
     assert other.route.length_m != pytest.approx(world.route.length_m)

@@ -19,7 +19,9 @@ What is drawn, and from what range (lengths in metres):
   (0.2 to 0.3 long) with its stop line (0.04 to 0.08 before it) and a traffic light on the
   right 0.25 to 0.5 after it; a right-turn sign on the right 0.3 to 1.5 before an
   intersection whose right arc has radius 0.3 to 0.6 (the incoming road's markings carry
-  straight on for 0.6 to 0.9); and a park sign with its parking slot (see below);
+  straight on for 0.6 to 0.9), standing far enough along its straight that the camera sees
+  it whole for 0.2 m before passing it (:func:`sign_lead_min_m`: about 0.85 to 0.91 m after
+  the curve before it, plus up to 0.4); and a park sign with its parking slot (see below);
 - light: gain 0.85 to 1.15, a colour cast of up to 8 % per channel, Gaussian noise of
   sigma up to 4; start pose within 3 cm and 5 degrees of the lane centre.
 
@@ -47,13 +49,17 @@ from typing import Any
 import numpy as np
 
 from selfdrive.errors import ConfigError
+from selfdrive.sim.camera import CameraSpec
 from selfdrive.sim.world import World
 
 KINDS: tuple[str, ...] = ("lane", "mission")
 VEHICLES: tuple[str, ...] = ("mecanum", "differential", "ackermann")
 
 #: Version of the drawing rules: the same seed gives the same world within one version.
-GENERATOR_VERSION = 4
+#: ``generate_world(..., version=4)`` still draws the worlds of version 4 (the right sign could
+#: stand so soon after a right curve that the camera never saw it whole).
+GENERATOR_VERSION = 5
+VERSIONS: tuple[int, ...] = (4, 5)
 
 MAT_LIMIT_M = 6.0
 MAT_BORDER_M = 0.4
@@ -80,6 +86,14 @@ DASH_RANGE_M = (0.04, 0.12)
 GAP_RANGE_FRAC = (0.5, 1.5)
 INTERSECTION_RADIUS_RANGE_M = (0.30, 0.60)
 SIGN_BEFORE_INTERSECTION_RANGE_M = (0.30, 1.50)
+#: The right sign's straight begins this much before the sign can first be seen whole ...
+SIGN_SEEN_TRAVEL_M = 0.2
+#: ... with a lead this long beyond that at most; version 4 drew the lead from 0.5 to 0.9 m.
+SIGN_LEAD_SPAN_M = 0.4
+#: Where signs stand: this far out from the road's edge (the face's near side) ...
+SIGN_EDGE_GAP_RANGE_M = (0.08, 0.12)
+#: ... and how wide their faces are (the simulator's default sign).
+SIGN_FACE_M = 0.11
 LESSON_SLOT_BEFORE_SIGN_M = 0.316
 LESSON_SLOT_RIGHT_OF_EDGE_M = 0.05
 SLOT_ALONG_SPREAD_M = 0.10
@@ -110,25 +124,29 @@ def world_seed(suite_seed: int, index: int) -> int:
 
 
 def generate_world(seed: int, kind: str = "lane", vehicle: str | None = None,
-                   name: str | None = None) -> GeneratedWorld:
+                   name: str | None = None, version: int = GENERATOR_VERSION) -> GeneratedWorld:
     """A valid world and its scenario, drawn from ``seed``.
 
     ``kind`` is ``lane`` (a course to follow) or ``mission`` (the course with a crosswalk and
     light, a right turn at an intersection and a parking slot). ``vehicle`` is a chassis kind
-    (mecanum, differential, ackermann); None keeps the JetAuto's mecanum.
+    (mecanum, differential, ackermann); None keeps the JetAuto's mecanum. ``version`` draws by
+    an earlier version's rules (:data:`VERSIONS`), for worlds (and training sets) drawn before.
     """
     if kind not in KINDS:
         raise ConfigError(f"World kind '{kind}' is unknown; use one of {', '.join(KINDS)}.")
     if vehicle is not None and vehicle not in VEHICLES:
         raise ConfigError(f"Vehicle '{vehicle}' is unknown; use one of {', '.join(VEHICLES)}.")
+    if version not in VERSIONS:
+        raise ConfigError(f"Generator version {version} is unknown; use one of {', '.join(map(str, VERSIONS))}.")
     seed = int(seed)
-    rng = np.random.default_rng([seed & 0xFFFFFFFF, KINDS.index(kind), GENERATOR_VERSION])
+    # versions 4 and 5 differ in the mission's sign lead only: lane worlds are the same
+    rng = np.random.default_rng([seed & 0xFFFFFFFF, KINDS.index(kind), 4 if kind == "lane" else version])
     # drawn once, before the course: a course rejected and drawn again keeps them, so the
     # shares hold (tight courses are rejected more often than others)
     tight = kind == "lane" and bool(rng.random() < TIGHT_SHARE)
     dashed = bool(rng.random() < DASHED_SHARE)
     for _attempt in range(400):
-        drawn = _draw_course(rng, kind, tight, dashed)
+        drawn = _draw_course(rng, kind, tight, dashed, version)
         if drawn is None:
             continue
         spec, meta = drawn
@@ -143,7 +161,7 @@ def generate_world(seed: int, kind: str = "lane", vehicle: str | None = None,
     meta["mat_size_m"] = [round(v, 3) for v in world.mat_size_m]
     meta["route_length_m"] = round(world.route.length_m, 3)
     name = name or f"{kind}-{seed}"
-    scenario = _scenario(rng, name, seed, kind, spec, world, meta, vehicle)
+    scenario = _scenario(rng, name, seed, kind, spec, world, meta, vehicle, version)
     return GeneratedWorld(name, seed, kind, spec, scenario, meta)
 
 
@@ -185,7 +203,21 @@ def _signs(rng: np.random.Generator, n: int, need_left: bool, need_right: bool) 
     return signs
 
 
-def _draw_course(rng: np.random.Generator, kind: str, tight: bool, dashed: bool) -> tuple[dict, dict] | None:
+def sign_lead_min_m(lane_width_m: float, camera: CameraSpec | None = None) -> float:
+    """The shortest straight before a sign on the right (out to the farthest it stands) that
+    lets ``camera`` (default: the simulator's, the JetAuto's) on the lane centre see the whole
+    face for :data:`SIGN_SEEN_TRAVEL_M` of travel on the straight: after a right curve the
+    sign is to the right of the view until then, cut by the image's side or out of it."""
+    cam = camera or CameraSpec()
+    far_edge_m = lane_width_m / 2.0 + SIGN_EDGE_GAP_RANGE_M[1] + SIGN_FACE_M / 2.0
+    # the robot's centre is forward_m behind the camera, which sees the face whole until the
+    # face's far edge leaves the image's side
+    seen_until_m = far_edge_m / math.tan(math.radians(cam.hfov_deg) / 2.0) + cam.forward_m
+    return round(seen_until_m + SIGN_SEEN_TRAVEL_M, 3)
+
+
+def _draw_course(rng: np.random.Generator, kind: str, tight: bool, dashed: bool,
+                 version: int = GENERATOR_VERSION) -> tuple[dict, dict] | None:
     if tight:
         lane_w = _u(rng, *TIGHT_LANE_RANGE_M)
         line_w = _u(rng, *TIGHT_LINE_RANGE_M, 4)
@@ -239,13 +271,17 @@ def _draw_course(rng: np.random.Generator, kind: str, tight: bool, dashed: bool)
         route += _curve_run(rng, n2, signs[n1:n1 + n2])
         # the right sign's straight and the intersection
         d_sign = _u(rng, *SIGN_BEFORE_INTERSECTION_RANGE_M)
-        lead = _u(rng, 0.5, 0.9)
+        if version >= 5:
+            lead_min = sign_lead_min_m(lane_w)
+            lead = _u(rng, lead_min, lead_min + SIGN_LEAD_SPAN_M)
+        else:
+            lead = _u(rng, 0.5, 0.9)
         r_int = _u(rng, *INTERSECTION_RADIUS_RANGE_M)
         s0 = length_so_far()
         route.append({"straight": round(lead + d_sign, 3)})
         inter_s = round(s0 + lead + d_sign, 3)
         route.append({"arc": {"radius_m": r_int, "angle_deg": -90.0}})
-        sign_off = -round(half + _u(rng, 0.08, 0.12), 3)
+        sign_off = -round(half + _u(rng, *SIGN_EDGE_GAP_RANGE_M), 3)
         objects.append({"type": "sign", "class_name": "right", "s_m": round(inter_s - d_sign, 3),
                         "offset_m": sign_off})
         objects.append({"type": "intersection", "s_m": inter_s, "branch_length_m": _u(rng, 0.6, 0.9)})
@@ -374,7 +410,7 @@ def _fit_on_mat(spec: dict) -> dict | None:
 
 
 def _scenario(rng: np.random.Generator, name: str, seed: int, kind: str, spec: dict, world: World,
-              meta: dict, vehicle: str | None) -> dict:
+              meta: dict, vehicle: str | None, version: int) -> dict:
     gain = _u(rng, 0.85, 1.15)
     cast = [_u(rng, 0.92, 1.08) for _ in range(3)]
     noise = _u(rng, 0.0, 4.0, 2)
@@ -426,7 +462,7 @@ def _scenario(rng: np.random.Generator, name: str, seed: int, kind: str, spec: d
         events += ["crosswalk_done", "right_turn", "right_turn_done", "park_start", "parked"]
         expect.update(events=events, right_turn_taken=True, park_inside=True)
     sc["expect"] = expect
-    sc["meta"] = {**meta, "generator_version": GENERATOR_VERSION, "vehicle": vehicle or "mecanum"}
+    sc["meta"] = {**meta, "generator_version": version, "vehicle": vehicle or "mecanum"}
     return sc
 
 

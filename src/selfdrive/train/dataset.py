@@ -75,6 +75,9 @@ LABEL_RANGE_M = 5.0
 #: Generated mission worlds of a set with seed ``seed`` have the world seeds
 #: ``GENERATED_SEED_BASE + 1000 * seed + k``, k = 0, 1, ...
 GENERATED_SEED_BASE = 100_000
+#: ... drawn by this generator version (the shipped model's training set was drawn by it; a
+#: newer version moves right signs, and would change the set).
+GENERATED_VERSION = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -383,7 +386,8 @@ def view_cut_by_edge(world: World, cam: CameraSpec, rng: np.random.Generator) ->
 def generated_world(seed: int, k: int) -> World:
     """Generated mission world ``k`` of a set with seed ``seed`` (its lights on their default
     cycle, so views at random times see both colours)."""
-    return World.from_spec(generate_world(GENERATED_SEED_BASE + 1000 * seed + k, "mission").world_spec)
+    return World.from_spec(generate_world(GENERATED_SEED_BASE + 1000 * seed + k, "mission",
+                                          version=GENERATED_VERSION).world_spec)
 
 
 def random_shadows(world: World, pose: Pose2D, rng: np.random.Generator) -> tuple[Shadow, ...]:
