@@ -131,3 +131,24 @@ def test_a_sign_read_mostly_as_go_does_not_arm_a_turn_where_it_was_also_read_as_
     assert not [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]
     steps = drive(Driver(Config()), [(box,)] * 30)
     assert [e for _, _, d in steps for e in d.events if e.cause is Cause.RIGHT_ARMED]
+
+
+@pytest.mark.parametrize("goal_xy, begins", [
+    ((0.05, -0.4), True),    # beside, on the right: the park begins
+    ((-0.2, -0.4), True),    # just passed (a slot seen late moved the estimate back)
+    ((0.5, -0.4), False),    # still ahead: keep driving up to it
+    ((-0.5, -0.4), False),   # well behind: placed from across a bend
+    ((0.0, 1.7), False),     # on the left, across the road
+    ((0.0, -1.5), False),    # far out on the right: another road's
+])
+def test_the_park_begins_only_with_the_slot_beside_the_robot_on_its_right(goal_xy, begins):
+    """Generated mission 2027-024 (noisy oracle): in a hairpin the park sign of the road after
+    it was placed 0.5 m behind and 1.7 m left of the robot, and the park began there."""
+    from selfdrive.control.seen import ParkGoal
+
+    driver = Driver(Config())
+    st = driver.initial_state(0.0)
+    st = dataclasses.replace(st, seen=dataclasses.replace(SeenState(), park=ParkGoal(*goal_xy, 0.0)))
+    lane = driver.perceive(FRAME)
+    st, _, _ = driver.step(st, lane, (), 0.1)
+    assert (st.mode is Mode.PARKING) is begins

@@ -65,6 +65,10 @@ ARRIVED_M = 0.003
 #: The park begins when the slot's centre is this close ahead: the robot brakes to a halt
 #: beside it (from the forward speed at the braking gain, 0.1 m covers it).
 PARK_START_M = 0.1
+#: ... and counts as beside the robot until it lies this far behind (a slot seen late moves the
+#: estimate by up to SLOT_NEAR_ESTIMATE_M); a goal farther behind, or not on the robot's right
+#: within the lane's width and SIGN_BESIDE_M, was placed from across a bend: not this road's.
+PARK_BEHIND_M = SLOT_NEAR_ESTIMATE_M
 #: Still this long between moving up and moving in (the original's pause).
 SETTLE_S = 0.3
 #: Once turned ``right_min_turn_deg``, the robot follows the lane it sees if that lane is
@@ -244,6 +248,12 @@ def park_target(sign: Landmark, odom: Odom, lane: LaneObservation, cfg: Config) 
     y_t = centre_y + along * sh + across * ch
     x, y = odom.to_odom(x_t, y_t)
     return x, y, odom.yaw_rad + heading
+
+
+def slot_beside(goal: ParkGoal, odom: Odom, lane_width_m: float) -> bool:
+    """Whether the slot's centre lies beside the robot on its right, where the park begins."""
+    x, y = odom.to_robot(goal.x_m, goal.y_m)
+    return -PARK_BEHIND_M <= x <= PARK_START_M and -(lane_width_m + SIGN_BESIDE_M) <= y <= 0.0
 
 
 def slot_target(st: SeenState, cfg: Config, estimate: tuple[float, float, float] | None
