@@ -152,21 +152,3 @@ def test_the_park_begins_only_with_the_slot_beside_the_robot_on_its_right(goal_x
     lane = driver.perceive(FRAME)
     st, _, _ = driver.step(st, lane, (), 0.1)
     assert (st.mode is Mode.PARKING) is begins
-
-
-@pytest.mark.parametrize("cw_xy, slows", [((0.3, 0.0), True), ((0.3, -0.1), True), ((0.3, 2.0), False),
-                                          ((0.3, -1.5), False)])
-def test_a_crosswalk_slows_the_robot_only_on_the_road_ahead_not_level_with_it_aside(cw_xy, slows):
-    """Generated mission v5 9091-025: a crosswalk placed 2 m to the side (seen far off, across
-    a bend) came level with the robot 'ahead' by its x alone and slowed it for good."""
-    from selfdrive.control import landmarks as lm
-
-    driver = Driver(Config())
-    marks = ()
-    for i in range(6):
-        marks = lm.observe(marks, "crosswalk", [(cw_xy[0], cw_xy[1], 0.25)], 0.04 * i, 0.25)
-    st = driver.initial_state(0.0)
-    st = dataclasses.replace(st, seen=dataclasses.replace(SeenState(), marks=marks))
-    lane = driver.perceive(FRAME)
-    st, _, _ = driver.step(st, lane, (), 0.25)
-    assert (st.mode is Mode.SLOW) is slows

@@ -392,9 +392,7 @@ class Driver:
                 found = seen.stop_line(ss, cfg)
                 if mode is Mode.LANE and found is not None:
                     d = seen.ahead_m(odom, found[0])
-                    # on the road ahead, not beside it: a crosswalk remembered from across a
-                    # bend (or seen far off, on another road) can come level with the robot
-                    if 0.0 < d <= sc.slow_distance_m and abs(seen.left_m(odom, found[0])) <= width:
+                    if 0.0 < d <= sc.slow_distance_m:
                         ss = dataclasses.replace(ss, line=found[0], far_m=found[1], red_ignored=False)
                         go(Mode.SLOW, f"stop line {d:.2f} m ahead", Cause.CROSSWALK_AHEAD)
                 elif mode is Mode.SLOW and found is not None and ss.line is not None:

@@ -120,11 +120,6 @@ def ahead_m(odom: Odom, p: tuple[float, float]) -> float:
     return odom.to_robot(*p)[0]
 
 
-def left_m(odom: Odom, p: tuple[float, float]) -> float:
-    """How far left of the robot's heading a point lies (robot frame y)."""
-    return odom.to_robot(*p)[1]
-
-
 def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, lane: LaneObservation,
                  t_s: float) -> SeenState:
     """This frame's sightings and road cues added to the landmarks; stale ones forgotten."""
