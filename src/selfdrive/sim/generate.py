@@ -42,6 +42,7 @@ until well after the robot can reach the stop line (1.4 times the arrival time e
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -50,7 +51,7 @@ import numpy as np
 
 from selfdrive.errors import ConfigError
 from selfdrive.sim.camera import CameraSpec
-from selfdrive.sim.world import World
+from selfdrive.sim.world import Sign, World
 
 KINDS: tuple[str, ...] = ("lane", "mission")
 VEHICLES: tuple[str, ...] = ("mecanum", "differential", "ackermann")
@@ -86,14 +87,13 @@ DASH_RANGE_M = (0.04, 0.12)
 GAP_RANGE_FRAC = (0.5, 1.5)
 INTERSECTION_RADIUS_RANGE_M = (0.30, 0.60)
 SIGN_BEFORE_INTERSECTION_RANGE_M = (0.30, 1.50)
-#: The right sign's straight begins this much before the sign can first be seen whole ...
+#: The camera sees the right sign whole for at least this much travel on the sign's straight
+#: (about 40 frames at cruise speed, for a cue that needs 4 over 0.2 s) ...
 SIGN_SEEN_TRAVEL_M = 0.2
-#: ... with a lead this long beyond that at most; version 4 drew the lead from 0.5 to 0.9 m.
+#: ... and the straight is up to this much longer; version 4 drew it from 0.5 to 0.9 m.
 SIGN_LEAD_SPAN_M = 0.4
-#: Where signs stand: this far out from the road's edge (the face's near side) ...
+#: Where signs stand: this far out from the road's edge.
 SIGN_EDGE_GAP_RANGE_M = (0.08, 0.12)
-#: ... and how wide their faces are (the simulator's default sign).
-SIGN_FACE_M = 0.11
 LESSON_SLOT_BEFORE_SIGN_M = 0.316
 LESSON_SLOT_RIGHT_OF_EDGE_M = 0.05
 SLOT_ALONG_SPREAD_M = 0.10
@@ -209,7 +209,8 @@ def sign_lead_min_m(lane_width_m: float, camera: CameraSpec | None = None) -> fl
     face for :data:`SIGN_SEEN_TRAVEL_M` of travel on the straight: after a right curve the
     sign is to the right of the view until then, cut by the image's side or out of it."""
     cam = camera or CameraSpec()
-    far_edge_m = lane_width_m / 2.0 + SIGN_EDGE_GAP_RANGE_M[1] + SIGN_FACE_M / 2.0
+    face_m = next(f.default for f in dataclasses.fields(Sign) if f.name == "size_m")  # the default sign's
+    far_edge_m = lane_width_m / 2.0 + SIGN_EDGE_GAP_RANGE_M[1] + face_m / 2.0
     # the robot's centre is forward_m behind the camera, which sees the face whole until the
     # face's far edge leaves the image's side
     seen_until_m = far_edge_m / math.tan(math.radians(cam.hfov_deg) / 2.0) + cam.forward_m
