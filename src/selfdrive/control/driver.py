@@ -381,8 +381,7 @@ class Driver:
                 target = seen.park_target(sign, odom, lane, cfg)
                 target = seen.slot_target(ss, cfg, target)
                 ss = dataclasses.replace(ss, park=None if target is None else ParkGoal(*target, "approach", t_s))
-            width = lane.road.width_m if lane.road is not None else cfg.lane.width_m
-            if ss.park is not None and not busy and seen.slot_beside(ss.park, odom, width):
+            if ss.park is not None and not busy and seen.slot_beside(ss.park, odom, lane, cfg):
                 go(Mode.PARKING, "park sign: the slot is beside", Cause.PARK_SIGN)
             elif sc.red_anywhere and red_on and not green_on:
                 ss = dataclasses.replace(ss, line=None)

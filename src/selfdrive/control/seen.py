@@ -36,7 +36,7 @@ from selfdrive.config import Config
 from selfdrive.control import landmarks as lm
 from selfdrive.control.landmarks import Landmark, Odom
 from selfdrive.perception.junction import right_corner
-from selfdrive.perception.sightings import Sighting
+from selfdrive.perception.sightings import SIGN_CLASSES, Sighting
 from selfdrive.types import LaneObservation, Twist
 
 #: A crossing counts as the stop line when it lies up to this far before the crosswalk's near
@@ -175,14 +175,11 @@ def update_marks(st: SeenState, cfg: Config, seen: tuple[Sighting, ...] | None, 
     return dataclasses.replace(st, marks=tuple(m for m in marks if keep(m)))
 
 
-#: The sign classes one sign may be read as (a sign cut by the image's side, or far away, shows
-#: the blue disc of any of them): a sign's landmark counts only if its class was read most.
-SIGN_KINDS = ("right", "park", "go")
-
-
 def confirmed(st: SeenState, cfg: Config, kind: str) -> Landmark | None:
     sc = cfg.signs
-    rivals = tuple(k for k in SIGN_KINDS if k != kind) if kind in SIGN_KINDS else ()
+    # one sign may be read as any of the sign classes (cut by the image's side, or far away, it
+    # shows the blue disc of each): its landmark counts only where its class was read most
+    rivals = tuple(k for k in SIGN_CLASSES if k != kind) if kind in SIGN_CLASSES else ()
     return lm.best(st.marks, kind, sc.cue_hits, sc.cue_confirm_s, sc.cue_spread_m, rivals, sc.cue_gate_m)
 
 
@@ -231,7 +228,7 @@ def park_target(sign: Landmark, odom: Odom, lane: LaneObservation, cfg: Config) 
     the lane's right edge. None if the sign does not stand beside the lane on its right."""
     sx, sy = odom.to_robot(*sign.position)
     road = lane.road
-    width = road.width_m if road is not None else cfg.lane.width_m
+    width = lane_width_m(lane, cfg)
     centre_y, heading = 0.0, 0.0
     if road is not None and road.centre is not None:
         centre_y = road.centre.lateral_at(0.0) or 0.0
@@ -250,10 +247,15 @@ def park_target(sign: Landmark, odom: Odom, lane: LaneObservation, cfg: Config) 
     return x, y, odom.yaw_rad + heading
 
 
-def slot_beside(goal: ParkGoal, odom: Odom, lane_width_m: float) -> bool:
+def lane_width_m(lane: LaneObservation, cfg: Config) -> float:
+    """The lane's width as road perception gives it (measured or learnt), else the configured one."""
+    return lane.road.width_m if lane.road is not None else cfg.lane.width_m
+
+
+def slot_beside(goal: ParkGoal, odom: Odom, lane: LaneObservation, cfg: Config) -> bool:
     """Whether the slot's centre lies beside the robot on its right, where the park begins."""
     x, y = odom.to_robot(goal.x_m, goal.y_m)
-    return -PARK_BEHIND_M <= x <= PARK_START_M and -(lane_width_m + SIGN_BESIDE_M) <= y <= 0.0
+    return -PARK_BEHIND_M <= x <= PARK_START_M and -(lane_width_m(lane, cfg) + SIGN_BESIDE_M) <= y <= 0.0
 
 
 def slot_target(st: SeenState, cfg: Config, estimate: tuple[float, float, float] | None

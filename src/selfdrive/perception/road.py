@@ -477,7 +477,8 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
     robot (a dashed line whose dashes fall between rows, a tight curve that takes the line
     across the view within a few rows), on rows twice as dense."""
     road = _observe_rows(bgr, lane, geo)
-    if _near_points(road) >= DENSE_BELOW_POINTS or len(geo.rows_px) < 2:
+    near = _near_points(road)
+    if near >= DENSE_BELOW_POINTS or len(geo.rows_px) < 2:
         return road
     h, w = bgr.shape[:2]
     dense = _dense_geometry(geo.camera, lane, w, h)
@@ -485,7 +486,7 @@ def _observe(bgr: np.ndarray, lane: LaneConfig, geo: ScanGeometry) -> RoadObserv
         return road
     denser = _observe_rows(bgr, lane, dense)
     # the denser scan is kept only where it sees more: as many lines, more points near
-    if _lines_found(denser) >= _lines_found(road) and _near_points(denser) > _near_points(road):
+    if _lines_found(denser) >= _lines_found(road) and _near_points(denser) > near:
         return denser
     return road
 
