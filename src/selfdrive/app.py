@@ -613,9 +613,11 @@ class InlineDetection:
     def _work(self) -> None:
         while (image := self._inbox.get()) is not None:
             try:
-                self._outbox.put((True, self.detector.detect(image)))
+                result: tuple[bool, object] = (True, self.detector.detect(image))
             except BaseException as err:  # noqa: BLE001 - handed to the loop by finish()
-                self._outbox.put((False, err))
+                result = (False, err)
+            image = None  # the frame is let go here, not after the wait for the next one
+            self._outbox.put(result)
 
     def begin(self, image: np.ndarray) -> None:
         """Start on ``image`` (the frame perception is about to see)."""

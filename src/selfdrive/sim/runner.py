@@ -517,10 +517,13 @@ def run_scenario(
     if session_hook is not None:
         all_sinks.extend(session_hook(session))
     wall0 = time.perf_counter()
-    # a model (onnxruntime lets go of the GIL) runs beside lane perception; the oracle is
-    # Python and quick, and a thread would only add the hand-off
-    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace,
-                       overlap_detector=not isinstance(det, SimOracle))
+    # the detector runs in the loop's thread, after lane perception. Beside it in a thread of
+    # its own (overlap_detector) was slower on the 2 cores this is measured on: the full
+    # mission with the shipped model at 102-113 fps overlapped against 117-139 fps in line
+    # (runs alternated). Handing each frame to the other core cost the renderer, perception
+    # and the detector more (render 1.9-2.4 ms against 1.2-1.3, the model 5.2-6.4 against
+    # 4.2-4.3) than running perception beside the model saved (0.45 ms).
+    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace)
     wall = time.perf_counter() - wall0
     metrics, park, failures = score(session, scenario, summary.transitions)
     sim_t = session.samples[-1].t_s if session.samples else 0.0
