@@ -363,25 +363,38 @@ class Renderer:
         # its quads are projected one by one; the margin keeps the decision the exact one's
         depth = (self._upright_corners - c) @ ext[0][2]
         drawn = ~np.all(np.any(depth < NEAR_M - _CULL_MARGIN_M, axis=2), axis=1)
-        items = [(math.hypot(base.x_m - c[0], base.y_m - c[1]), obj, base, quads)
-                 for (obj, base, quads), keep in zip(self._uprights, drawn.tolist()) if keep]
+        keep = np.flatnonzero(drawn)
+        if not len(keep):
+            return
+        # the drawn uprights' quads in pixels, in one product (camera.project_points row by row)
+        pc = (self._upright_corners[keep].reshape(-1, 3) - c) @ ext[0].T
+        z = pc[:, 2]
+        safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
+        f = cam.fx_px
+        uv = np.stack([f * pc[:, 0] / safe + cam.width_px / 2.0,
+                       f * pc[:, 1] / safe + cam.height_px / 2.0], axis=1).reshape(len(keep), 2, 4, 2)
+        behind = np.any(z.reshape(len(keep), 2, 4) < NEAR_M, axis=2).tolist()
+        items = []
+        for j, i in enumerate(keep.tolist()):
+            obj, base, quads = self._uprights[i]
+            items.append((math.hypot(base.x_m - c[0], base.y_m - c[1]), j, obj, base, quads))
         items.sort(key=lambda it: -it[0])
-        for _, obj, base, quads in items:
-            for quad, kind in quads:
-                uv, z = cam.project_points(pose, quad, ext)
-                if np.any(z < NEAR_M):
+        for _, j, obj, base, quads in items:
+            for q, (_, kind) in enumerate(quads):
+                if behind[j][q]:
                     continue
+                quv = uv[j, q]
                 if kind == "pole":
-                    if _offscreen(uv, cam):
+                    if _offscreen(quv, cam):
                         continue
-                    textures.draw_pole(out, uv)
+                    textures.draw_pole(out, quv)
                     continue
                 front = faces_camera(base, c)
                 if kind == "sign":
-                    tex = self._sign_bgra(obj.class_name, uv, front)
+                    tex = self._sign_bgra(obj.class_name, quv, front)
                 else:
                     tex = self._light_bgra(obj.state_at(t_s) if front else "back")
-                _composite_quad(out, tex, uv)
+                _composite_quad(out, tex, quv)
 
     def _sign_bgra(self, class_name: str, uv: np.ndarray, front: bool) -> np.ndarray:
         span = float(np.max(uv.max(axis=0) - uv.min(axis=0)))
@@ -458,10 +471,18 @@ def _composite_quad(out: np.ndarray, tex_bgra: np.ndarray, uv: np.ndarray) -> No
     m = cv2.getPerspectiveTransform(src, dst)
     warped = cv2.warpPerspective(tex_bgra, m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
                                  borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
-    a = warped[:, :, 3:4].astype(np.float32) * (1.0 / 255.0)
+    # out = roi (1 - a) + face a + 0.5, truncated, in float32 (as many temporaries as needed)
+    face = warped.astype(np.float32)
+    a = face[:, :, 3:4]
+    a *= 1.0 / 255.0
     roi = out[y0:y1, x0:x1]
-    roi[:] = (roi.astype(np.float32) * (1.0 - a) + warped[:, :, :3].astype(np.float32) * a
-              + 0.5).astype(np.uint8)
+    blend = roi.astype(np.float32)
+    blend *= 1.0 - a
+    lit = face[:, :, :3]
+    lit *= a
+    blend += lit
+    blend += 0.5
+    roi[:] = blend
 
 
 def clip_polygon_near(pts_cam: np.ndarray, near_m: float = NEAR_M,
