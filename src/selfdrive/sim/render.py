@@ -471,14 +471,14 @@ def _composite_quad(out: np.ndarray, tex_bgra: np.ndarray, uv: np.ndarray) -> No
     m = cv2.getPerspectiveTransform(src, dst)
     warped = cv2.warpPerspective(tex_bgra, m, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR,
                                  borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
-    # out = roi (1 - a) + face a + 0.5, truncated, in float32 (as many temporaries as needed)
-    face = warped.astype(np.float32)
-    a = face[:, :, 3:4]
+    # out = roi (1 - a) + face a + 0.5, truncated, in float32, on contiguous arrays (an
+    # in-place product over the BGRA's strided channels is slower than the copy)
+    a = warped[:, :, 3:4].astype(np.float32)
     a *= 1.0 / 255.0
     roi = out[y0:y1, x0:x1]
     blend = roi.astype(np.float32)
     blend *= 1.0 - a
-    lit = face[:, :, :3]
+    lit = warped[:, :, :3].astype(np.float32)
     lit *= a
     blend += lit
     blend += 0.5
