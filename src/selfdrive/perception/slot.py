@@ -346,6 +346,14 @@ def _centroids_near(mask: np.ndarray, at: np.ndarray, pred: np.ndarray, half: in
     return at[ok].astype(np.float64), cen, cnt[ok]
 
 
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a short array without NaN, by one sort (the same value: the middle
+    one, or the mean of the middle two; a tenth of numpy's time on a few dozen values)."""
+    s = np.sort(values)
+    m = len(s) // 2
+    return float(s[m]) if len(s) % 2 else float((s[m - 1] + s[m]) / 2.0)
+
+
 def _solve_rectangle(longs: list[tuple[np.ndarray, np.ndarray] | None],
                      shorts: list[tuple[np.ndarray, np.ndarray] | None]) -> tuple[list[float | None], float]:
     """One rectangle through the sides' centroids, linear in its unknowns: long sides
@@ -563,7 +571,7 @@ def _measure(mask: np.ndarray, seen: np.ndarray, grid: _Grid, slot: SlotConfig, 
             shorts[n] = (c_at, cen)
     (p_l, p_r, a_n, a_f), t = _solve_rectangle(longs, shorts)
     cos_d = 1.0 / math.sqrt(1.0 + t * t)
-    line_px = float(np.median(np.concatenate(widths)))
+    line_px = _median(np.concatenate(widths))
     half_len = (slot.length_m - slot.line_width_m) / 2.0 / g
     half_wid = (slot.width_m - slot.line_width_m) / 2.0 / g
     # the centre line across the slot (row = a_c - t col) and along it (col = p_c + t row);
