@@ -100,3 +100,21 @@ def test_run_on_the_full_mission_reaches_parked_with_the_events_of_sim(tmp_path)
     assert lines[-1]["mode"] == "parked" and report["ended_by"] == "parked"
     assert len(lines) == report["frames"]
     assert "stopped: end of source" in out
+
+
+def test_the_detector_beside_lane_perception_drives_what_it_drives_in_line():
+    """``sim`` runs the model in the loop's thread (faster on 2 cores); in a thread of its own
+    beside lane perception every frame still gets its own detections: the same commands."""
+    from selfdrive.io.onnx import SHIPPED_MODEL_PATH, OnnxDetector
+
+    scenario = load_scenario("traffic-light")
+    runs = []
+    for overlap in (False, True):
+        cmds: list = []
+        with OnnxDetector(SHIPPED_MODEL_PATH) as det:
+            report, _ = run_scenario(scenario, detector=det, overlap_detector=overlap,
+                                     sinks=[lambda r, c=cmds: c.append(r.telemetry()["cmd"])])
+        metrics = {k: v for k, v in report.metrics.items() if k != "real_time_factor"}  # wall clock
+        runs.append((report.frames, metrics, report.events, cmds))
+    assert runs[0][3] and runs[0] == runs[1]
+    assert any(e["kind"] == "red_stop" for e in runs[0][2])  # the model's detections mattered

@@ -498,11 +498,14 @@ def run_scenario(
     session_hook: Callable[[SimSession], Iterable[Callable[[StepRecord], None]]] | None = None,
     controls: Callable | None = None,
     pace: bool = False,
+    overlap_detector: bool = False,
 ) -> tuple[SimReport, SimSession]:
     """Drive ``scenario`` closed-loop with the core and score it.
 
     ``detector`` is ``"oracle"`` (ground truth through the oracle) or any Detector (e.g. the
     ONNX model). ``session_hook`` may return extra sinks that need the session (video, map).
+    ``overlap_detector`` runs the detector in a thread of its own beside lane perception (the
+    same report; slower on the 2 cores measured, see below and benchmarks/bench_handoff.py).
     """
     session = SimSession(scenario, scenario.build_world(), seed)
     cfg = config if config is not None else session.drive_config()
@@ -523,7 +526,8 @@ def run_scenario(
     # (runs alternated). Handing each frame to the other core cost the renderer, perception
     # and the detector more (render 1.9-2.4 ms against 1.2-1.3, the model 5.2-6.4 against
     # 4.2-4.3) than running perception beside the model saved (0.45 ms).
-    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace)
+    summary = run_loop(session, session, Driver(cfg), detector=det, sinks=all_sinks, controls=controls, pace=pace,
+                       overlap_detector=overlap_detector)
     wall = time.perf_counter() - wall0
     metrics, park, failures = score(session, scenario, summary.transitions)
     sim_t = session.samples[-1].t_s if session.samples else 0.0
