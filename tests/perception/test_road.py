@@ -331,3 +331,26 @@ def test_a_frame_the_rows_see_well_is_scanned_once(straight):
     once = _observe_rows(img, LANE, scan_geometry(CAM, LANE, 640, 480))
     road = observe_road(img, LANE, CAM).road
     assert road.left == once.left and road.right == once.right and road.centre == once.centre
+
+
+def _arc_points(radius_m: float, n: int, x0_m: float = 0.04, span_m: float = 0.16) -> tuple[np.ndarray, np.ndarray]:
+    """Points on a right-bending circle through (0, 0) heading +x (centre at (0, -radius))."""
+    xs = np.linspace(x0_m, x0_m + span_m, n)
+    ys = -radius_m + np.sqrt(radius_m * radius_m - xs * xs)
+    return xs, ys
+
+
+@pytest.mark.parametrize("line_radius_m, accepted", [(0.60, True), (0.45, True), (0.30, False), (0.22, False)])
+def test_a_near_fit_tighter_than_the_lane_allows_is_no_measurement(line_radius_m, accepted):
+    """The left (outer) line of a right curve, the centre half a 0.40 m lane inside it: a line
+    of R 0.30 would put the centre at R 0.10 and the inner line at R -0.10, which no road has.
+    Such fits come from a few dashes of one line; they are dropped, real curves are kept."""
+    from selfdrive.perception.road import near_fit
+
+    xs, ys = _arc_points(line_radius_m, 8)
+    centre, at_m = near_fit(((xs, ys, -0.20),), float(xs.min()))
+    if accepted:
+        assert centre is not None
+        assert centre.curvature_1pm == pytest.approx(-1.0 / (line_radius_m - 0.20), rel=1e-3)
+    else:
+        assert centre is None and at_m == 0.0

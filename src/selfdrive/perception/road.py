@@ -623,7 +623,7 @@ def near_fit(
         centre = fit.offset(sel[0][2])
     if rms > NEAR_RMS_M:
         return None, 0.0  # the stretch is no clean arc (a mark taken for a line): say nothing
-    if abs(centre.curvature_1pm) * max(abs(t[2]) for t in sel) >= 1.0:
+    if not abs(centre.curvature_1pm) * max(abs(t[2]) for t in sel) < 1.0:
         # a centre bending that tightly would put the inner line at a radius of zero or less:
         # no road; the arc through one line's few dashes was taken too tight
         return None, 0.0
