@@ -446,7 +446,11 @@ class Driver:
                 go(state.red_from, f"red light unseen for {sc.red_lost_s:g} s", Cause.RED_TIMEOUT)
         elif mode is Mode.TURN_RIGHT and ss.turn is not None:
             turned = -(odom.yaw_rad - ss.turn.start.yaw_rad)
-            heading = road.centre.heading_at(0.0) if road is not None and road.centre is not None else None
+            # the new lane's heading where the camera sees it nearest: a road that bends away
+            # just past the corner has its arc's tangent at the robot (extrapolated over ground
+            # not in view) turned the other way by the bend, and the robot would turn on past it
+            heading = (road.centre.heading_at(road.range_m[0])
+                       if road is not None and road.centre is not None else None)
             if (not ss.turn.following and heading is not None and lane.found
                     and turned >= math.radians(sc.right_min_turn_deg)
                     and abs(heading) <= math.radians(seen.TURN_FOLLOW_MAX_HEADING_DEG)):
