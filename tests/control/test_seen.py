@@ -152,3 +152,35 @@ def test_the_park_begins_only_with_the_slot_beside_the_robot_on_its_right(goal_x
     lane = driver.perceive(FRAME)
     st, _, _ = driver.step(st, lane, (), 0.1)
     assert (st.mode is Mode.PARKING) is begins
+
+
+def _bending_left_from(x_near_m: float, radius_m: float):
+    """A centre arc bending left that runs along the robot's heading where the camera sees it
+    nearest (tangent to the x axis at ``x_near_m``): its tangent at the robot is turned right."""
+    from selfdrive.types import PathFit
+
+    return PathFit(x_near_m * x_near_m / (2.0 * radius_m), -x_near_m / radius_m, 1.0 / (2.0 * radius_m))
+
+
+def test_the_turn_hands_back_where_the_new_lane_runs_along_the_robot_though_it_bends_away_after():
+    """Generated mission 31415-046: the road bent left just past the corner; its arc's tangent
+    extrapolated back to the robot lay 28-33 deg right while the nearest stretch ran within 6 deg
+    of the robot's heading, and the robot turned on to 110 deg of a 90 deg corner."""
+    from selfdrive.control.landmarks import Odom
+    from selfdrive.control.seen import Turn
+
+    driver = Driver(Config())
+    lane = driver.perceive(FRAME)
+    near_m = lane.road.range_m[0]
+    centre = _bending_left_from(near_m, 0.6)
+    assert math.degrees(centre.heading_at(0.0)) < -25.0 and abs(centre.heading_at(near_m)) < 1e-9
+    lane = dataclasses.replace(lane, road=dataclasses.replace(lane.road, centre=centre))
+    st = driver.initial_state(0.0)
+    turn = Turn(Odom(0.0, 0.0, math.radians(60.0)), 0.4)  # 60 deg turned: past right_min_turn_deg
+    st = dataclasses.replace(st, mode=Mode.TURN_RIGHT, seen=dataclasses.replace(SeenState(), turn=turn))
+    transitions = []
+    for i in range(12):  # 0.4 s: right_end_s (0.2 s) and a few frames
+        st, _, dbg = driver.step(st, lane, (), (i + 1) * DT)
+        transitions += dbg.transitions
+    assert [(t.from_mode, t.to_mode) for t in transitions] == [(Mode.TURN_RIGHT, Mode.LANE)]
+    assert transitions[0].reason.startswith("aligned with the new lane")
