@@ -366,13 +366,9 @@ class Renderer:
         keep = np.flatnonzero(drawn)
         if not len(keep):
             return
-        # the drawn uprights' quads in pixels, in one product (camera.project_points row by row)
-        pc = (self._upright_corners[keep].reshape(-1, 3) - c) @ ext[0].T
-        z = pc[:, 2]
-        safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
-        f = cam.fx_px
-        uv = np.stack([f * pc[:, 0] / safe + cam.width_px / 2.0,
-                       f * pc[:, 1] / safe + cam.height_px / 2.0], axis=1).reshape(len(keep), 2, 4, 2)
+        # the drawn uprights' quads in pixels, all in one projection
+        uv, z = cam.project_points(pose, self._upright_corners[keep].reshape(-1, 3), ext)
+        uv = uv.reshape(len(keep), 2, 4, 2)
         behind = np.any(z.reshape(len(keep), 2, 4) < NEAR_M, axis=2).tolist()
         items = []
         for j, i in enumerate(keep.tolist()):
