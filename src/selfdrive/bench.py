@@ -163,7 +163,8 @@ def loop_figure(kind: str, detector: Any, cfg_path: str | None, mission_s: float
     marks = np.array(stamps)
     periods = np.diff(marks[:, 0]) * 1e3
     # CPU time says what a frame costs whatever else the machine runs: the loop's own thread,
-    # and the whole process (the detector's second thread, OpenCV's threads)
+    # and the whole process (OpenCV's and onnxruntime's worker threads; the detector itself runs in
+    # the loop's thread, so the loop's CPU includes it)
     n = max(1, len(marks) - 1)
     cpu_ms = (marks[-1, 1] - marks[0, 1]) * 1e3 / n if len(marks) > 1 else math.nan
     proc_ms = (marks[-1, 2] - marks[0, 2]) * 1e3 / n if len(marks) > 1 else math.nan
