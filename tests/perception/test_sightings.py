@@ -129,3 +129,19 @@ def test_no_corner_on_a_lane_without_junctions(seed):
              for v in s]
     # a bend can look like a line falling away now and then; never for long
     assert sum(c is not None for c in found) <= 0.1 * len(found)
+
+
+def test_a_box_far_narrower_than_a_face_is_no_sign_unless_the_image_side_cut_it():
+    """Generated mission 4242-005: the shipped model read a traffic light's back (boxes 17-21 px
+    wide, 47-70 high) as `right`; the landmark armed a turn that held the park back."""
+    from selfdrive.config import CameraConfig, SignsConfig
+    from selfdrive.perception.sightings import sightings
+    from selfdrive.types import Detection
+
+    signs, cam = SignsConfig(), CameraConfig()
+    narrow = Detection("right", (128.0, 130.0, 145.0, 177.0), 0.9)
+    square = Detection("right", (128.0, 130.0, 175.0, 177.0), 0.9)
+    cut = Detection("right", (0.0, 130.0, 17.0, 177.0), 0.9)  # the rest of it beyond the image's left side
+    assert [s.kind for s in sightings((narrow,), signs, cam, 640, 480)] == []
+    assert [s.kind for s in sightings((square,), signs, cam, 640, 480)] == ["right"]
+    assert [s.kind for s in sightings((cut,), signs, cam, 640, 480)] == ["right"]

@@ -36,6 +36,12 @@ EDGE_MARGIN_PX = 2.0
 #: ground ahead (with the default camera about 1.5 m): farther, a few pixels of box jitter
 #: move it by decimetres.
 MAX_M_PER_ROW = 0.02
+#: A sign's box not cut by the image's sides is at least this fraction as wide as it is high:
+#: a square or round face seen up to 60 deg off its front (cos 60 deg), and a sign faces the road
+#: it serves. Narrower boxes are something else (measured: the narrowest true sign box in
+#: placing range over 7258 oracle views of 30 generated missions is 0.61 of its height; the
+#: shipped model's false `right` on a traffic light's back, 0.26-0.36).
+MIN_FACE_ASPECT = 0.5
 #: A crosswalk's far edge counts only this far below the horizon (pixels): nearer the
 #: horizon a pixel spans centimetres of ground, and the box's top is cut by the detector's range.
 FAR_EDGE_BELOW_HORIZON_PX = 40.0
@@ -99,6 +105,8 @@ def sightings(
             cut_left, cut_right = x1 <= EDGE_MARGIN_PX, x2 >= width_px - EDGE_MARGIN_PX
             if cut_left and cut_right:
                 continue
+            if not (cut_left or cut_right) and x2 - x1 < MIN_FACE_ASPECT * (y2 - y1):
+                continue  # far narrower than a face: not a sign
             if cut_right:
                 u = x1 + (y2 - y1) / 2.0
             elif cut_left:
