@@ -12,7 +12,8 @@ y left, metres) with the camera model:
 
 A box cut by the image's bottom has lost the edge that places it and gives no sighting (the
 robot is too close to see it whole); a sign's box cut by a side is placed from its other side
-(the face taken as wide as it is high). It is pure: detections and configs in,
+(the face taken as wide as it is high), and an uncut one less than half as wide as high
+(:data:`MIN_FACE_ASPECT`) is no sign's face. It is pure: detections and configs in,
 sightings out.
 """
 
