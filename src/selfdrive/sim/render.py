@@ -40,9 +40,6 @@ WALL_BOTTOM_BGR = (150, 150, 146)
 NEAR_M = 0.03                     # near clipping plane (camera depth)
 POLE_WIDTH_M = 0.012
 FAR_GROUND_M = 12.0               # the ground beyond this distance is drawn as floor colour
-#: Depths within this of the near plane are left to the exact per-quad test (rounding of the
-#: batched product cannot move a corner across the plane by more than a few ulps).
-_CULL_MARGIN_M = 1e-6
 
 #: Zebra stripe layout across the lane: (centre lateral offsets m, stripe width m).
 ZEBRA_OFFSETS_M = (-0.15, -0.075, 0.0, 0.075, 0.15)
@@ -267,8 +264,8 @@ class Renderer:
             if isinstance(obj, (Sign, TrafficLight))
             for base in (world.upright_pose(obj),)
         ]
-        # every upright's quad corners in one array: a frame finds the uprights behind the
-        # camera with one product (n uprights x quads x 4 corners x xyz)
+        # every upright's quad corners in one array: a frame projects them all in one call
+        # (n uprights x quads x 4 corners x xyz)
         self._upright_corners = np.array([[quad for quad, _ in quads] for _, _, quads in self._uprights],
                                          float).reshape(len(self._uprights), 2, 4, 3)
 
@@ -358,22 +355,14 @@ class Renderer:
         c = ext[1]
         if not self._uprights:
             return
-        # an upright each of whose quads has a corner clearly behind the near plane draws
-        # nothing (a quad with any corner nearer than NEAR_M is skipped below): left out before
-        # its quads are projected one by one; the margin keeps the decision the exact one's
-        depth = (self._upright_corners - c) @ ext[0][2]
-        drawn = ~np.all(np.any(depth < NEAR_M - _CULL_MARGIN_M, axis=2), axis=1)
-        keep = np.flatnonzero(drawn)
-        if not len(keep):
-            return
-        # the drawn uprights' quads in pixels, all in one projection
-        uv, z = cam.project_points(pose, self._upright_corners[keep].reshape(-1, 3), ext)
-        uv = uv.reshape(len(keep), 2, 4, 2)
-        behind = np.any(z.reshape(len(keep), 2, 4) < NEAR_M, axis=2).tolist()
-        items = []
-        for j, i in enumerate(keep.tolist()):
-            obj, base, quads = self._uprights[i]
-            items.append((math.hypot(base.x_m - c[0], base.y_m - c[1]), j, obj, base, quads))
+        # every upright's quads in pixels, in one projection; a quad with any corner nearer
+        # than the near plane is not drawn
+        n = len(self._uprights)
+        uv, z = cam.project_points(pose, self._upright_corners.reshape(-1, 3), ext)
+        uv = uv.reshape(n, 2, 4, 2)
+        behind = np.any(z.reshape(n, 2, 4) < NEAR_M, axis=2).tolist()
+        items = [(math.hypot(base.x_m - c[0], base.y_m - c[1]), j, obj, base, quads)
+                 for j, (obj, base, quads) in enumerate(self._uprights) if not all(behind[j])]
         items.sort(key=lambda it: -it[0])
         for _, j, obj, base, quads in items:
             for q, (_, kind) in enumerate(quads):
