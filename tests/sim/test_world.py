@@ -64,6 +64,41 @@ def test_project_hint_keeps_the_match_on_the_nearby_part_of_a_hairpin():
     assert s_hint == pytest.approx(0.5) and lat == pytest.approx(0.2)
 
 
+def _mission_routes() -> list[Route]:
+    from selfdrive.sim.generate import generate_world
+
+    specs = [default_full_mission_spec()] + [generate_world(seed, kind).world_spec
+                                             for seed in (3, 11) for kind in ("mission", "lane")]
+    return [World.from_spec(spec).route for spec in specs]
+
+
+def test_pose_at_is_bit_for_bit_poses_at_of_one_arc_length():
+    # the scalar path must give the array path's numbers exactly: runs score and end by them
+    rng = np.random.default_rng(7)
+    for route in _mission_routes() + list(ROUTES.values()):
+        starts = [p[0] for p in route.piece_bounds()]
+        ss = [*rng.uniform(-1.0, route.length_m + 1.0, 400), *starts, route.length_m, 0.0, 2.5 * route.length_m]
+        for s in ss:
+            x, y, yaw = route.poses_at(np.array([s]))
+            pose = route.pose_at(s)
+            assert (pose.x_m, pose.y_m) == (float(x[0]), float(y[0])), s
+            assert pose.yaw_rad == float(((yaw[0] + math.pi) % (2 * math.pi)) - math.pi), s
+
+
+def test_project_with_a_hint_tries_only_the_pieces_near_it_and_finds_what_trying_all_finds():
+    rng = np.random.default_rng(8)
+    for route in _mission_routes():
+        for _ in range(300):
+            s = float(rng.uniform(0.0, route.length_m))
+            x, y = route.to_world(np.array([s]), np.array([rng.normal(0.0, 0.3)]))
+            hint = s + float(rng.normal(0.0, 0.5)) + (float(rng.uniform(-5, 5)) if rng.random() < 0.1 else 0.0)
+            got = route.project(float(x[0]), float(y[0]), hint)
+            cost, s_all = route._nearest(route._pieces, float(x[0]), float(y[0]), hint, 0.6)
+            s_all = s_all % route.length_m if route.closed else s_all
+            assert got[0] == s_all
+            assert len(route._pieces_near(hint - 0.6, hint + 0.6)) < len(route._pieces)
+
+
 def test_closed_route_wraps_arc_length():
     route = Route([Arc(1.0, 360)], closed=True)
     a, b = route.pose_at(0.25), route.pose_at(0.25 + route.length_m)

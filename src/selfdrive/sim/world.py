@@ -43,6 +43,7 @@ road continues straight from there for ``branch_length_m``.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -107,7 +108,7 @@ class _Piece:
 class Route:
     """Segments chained from a start pose; positions are arc lengths ``s_m`` on the centre line."""
 
-    __slots__ = ("segments", "start", "closed", "_pieces", "_s0", "length_m")
+    __slots__ = ("segments", "start", "closed", "_pieces", "_s0", "_s0_list", "_x0", "_y0", "_yaw0", "_k", "length_m")
 
     def __init__(self, segments: Sequence[Segment], start: Pose2D = Pose2D(0.0, 0.0, 0.0),
                  closed: bool = False) -> None:
@@ -129,6 +130,12 @@ class Route:
             s += seg.length_m
         self._pieces: tuple[_Piece, ...] = tuple(pieces)
         self._s0 = np.array([p.s0_m for p in pieces])
+        self._s0_list = [p.s0_m for p in pieces]
+        # the pieces' start poses and curvatures as arrays, for evaluating many arc lengths at once
+        self._x0 = np.array([p.x0_m for p in pieces])
+        self._y0 = np.array([p.y0_m for p in pieces])
+        self._yaw0 = np.array([p.yaw0_rad for p in pieces])
+        self._k = np.array([p.curvature_1pm for p in pieces])
         self.length_m: float = s
 
     # -- evaluation ---------------------------------------------------------------------
@@ -148,10 +155,7 @@ class Route:
     def _eval(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses at arc lengths already inside [0, length]."""
         idx = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._pieces) - 1)
-        x0 = np.array([p.x0_m for p in self._pieces])[idx]
-        y0 = np.array([p.y0_m for p in self._pieces])[idx]
-        t0 = np.array([p.yaw0_rad for p in self._pieces])[idx]
-        k = np.array([p.curvature_1pm for p in self._pieces])[idx]
+        x0, y0, t0, k = self._x0[idx], self._y0[idx], self._yaw0[idx], self._k[idx]
         u = s - self._s0[idx]
         yaw = t0 + k * u
         straight = k == 0.0
@@ -161,9 +165,24 @@ class Route:
         return x, y, yaw
 
     def pose_at(self, s_m: float) -> Pose2D:
-        """The centre-line pose at arc length ``s_m``."""
-        x, y, yaw = self.poses_at(np.array([s_m]))
-        return Pose2D(float(x[0]), float(y[0]), float(wrap_angle(float(yaw[0]))))
+        """The centre-line pose at arc length ``s_m``: :meth:`poses_at` of one arc length, the
+        same operations on a scalar (numpy's sine and cosine, so the same bits) in a tenth of
+        the time."""
+        s = float(s_m)
+        s = s % self.length_m if self.closed else min(max(s, 0.0), self.length_m)
+        i = min(max(bisect.bisect_right(self._s0_list, s) - 1, 0), len(self._pieces) - 1)
+        p = self._pieces[i]
+        u = s - p.s0_m
+        k = p.curvature_1pm
+        if k == 0.0:
+            x = p.x0_m + u * float(np.cos(p.yaw0_rad))
+            y = p.y0_m + u * float(np.sin(p.yaw0_rad))
+            yaw = p.yaw0_rad + k * u
+        else:
+            yaw = p.yaw0_rad + k * u
+            x = p.x0_m + (float(np.sin(yaw)) - float(np.sin(p.yaw0_rad))) / k
+            y = p.y0_m - (float(np.cos(yaw)) - float(np.cos(p.yaw0_rad))) / k
+        return Pose2D(x, y, float(wrap_angle(yaw)))
 
     def to_world(self, s_m: np.ndarray, lateral_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) of route coordinates (s, lateral; + = left)."""
@@ -200,8 +219,38 @@ class Route:
         With ``hint_s_m`` only segment points within ``window_m`` of the hint (around the loop
         if closed) are preferred, so close or crossing parts of the route do not steal the match.
         """
-        best: tuple[float, float] | None = None  # (cost, s)
-        for p in self._pieces:
+        pieces = self._pieces
+        if hint_s_m is not None:
+            # a piece wholly outside the hint window costs its distance + 1e3 below: it cannot
+            # beat a piece in the window, so only those are tried (all of them if none is)
+            near = self._pieces_near(hint_s_m - window_m, hint_s_m + window_m)
+            pieces = near if near else pieces
+        best = self._nearest(pieces, x_m, y_m, hint_s_m, window_m)
+        if best[0] >= 1e3 and len(pieces) < len(self._pieces):
+            best = self._nearest(self._pieces, x_m, y_m, hint_s_m, window_m)
+        s = best[1]
+        if self.closed:
+            s = s % self.length_m
+        pose = self.pose_at(s)
+        c, sn = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        lateral = -(x_m - pose.x_m) * sn + (y_m - pose.y_m) * c
+        return s, lateral, pose.yaw_rad
+
+    def _pieces_near(self, lo: float, hi: float) -> tuple[_Piece, ...]:
+        """The pieces within a millimetre of the arc-length window [lo, hi] (around the loop
+        if closed), in route order."""
+        lo, hi = lo - 1e-3, hi + 1e-3
+        shifts = (-self.length_m, 0.0, self.length_m) if self.closed else (0.0,)
+        return tuple(p for p in self._pieces
+                     if any(lo + sh <= p.s0_m + p.length_m and hi + sh >= p.s0_m for sh in shifts))
+
+    def _nearest(self, pieces: Sequence[_Piece], x_m: float, y_m: float, hint_s_m: float | None,
+                 window_m: float) -> tuple[float, float]:
+        """(cost, s) of the best of ``pieces`` for :meth:`project`: the nearest point's distance,
+        or with a hint the distance of the piece's nearest point inside the window (+ 1e3 for a
+        piece that does not reach into it)."""
+        best: tuple[float, float] | None = None
+        for p in pieces:
             u = _closest_on_piece(p, x_m, y_m)
             px, py, _ = _piece_pose(p, u)
             d = math.hypot(x_m - px, y_m - py)
@@ -222,13 +271,7 @@ class Route:
             if best is None or cost < best[0]:
                 best = (cost, s)
         assert best is not None
-        s = best[1]
-        if self.closed:
-            s = s % self.length_m
-        pose = self.pose_at(s)
-        c, sn = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        lateral = -(x_m - pose.x_m) * sn + (y_m - pose.y_m) * c
-        return s, lateral, pose.yaw_rad
+        return best
 
     def _s_distance(self, a: float, b: float) -> float:
         d = abs(a - b)
