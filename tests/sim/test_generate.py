@@ -228,7 +228,8 @@ def test_version_4_draws_its_worlds_as_before_where_a_sign_could_go_unseen():
     lead, and lane worlds are the same in both versions."""
     seed = G.world_seed(2027, 38)
     old = G.generate_world(seed, "mission", version=4)
-    assert old.scenario["meta"]["generator_version"] == 4 and old.meta["sign_to_intersection_m"] == pytest.approx(1.337, abs=1e-3)
+    assert old.scenario["meta"]["generator_version"] == 4
+    assert old.meta["sign_to_intersection_m"] == pytest.approx(1.337, abs=1e-3)
     w = World.from_spec(old.world_spec)
     right = next(o for o in w.objects_of(Sign) if o.class_name == "right")
     assert whole_in_view_m(w, right) == 0.0
