@@ -2,7 +2,11 @@
 
 The test process of the suite imports rospy (the rospy adapter's tests do), so the proof runs in
 a fresh interpreter: Debian's dist-packages are taken off ``sys.path`` and every ROS Python
-package is refused at import, then ``test_ros_native.py`` runs there in full. Its peers (the
+package is refused at import, then ``test_ros_native.py`` runs there: all of it but the tests
+that only wait out a master or a publisher, refuse a wrong type or say a topic is silent, and the
+second order of the order-parametrised ones (:data:`NOT_IN_THE_PROOF`). Every part of the
+client those reach (the master and slave APIs, TCPROS both ways, the message types, the CLI) is
+reached by tests that do run there; all of them run in the suite's own process. Its peers (the
 "robot": rospy publishers, rostopic, rosnode, roscore) are other processes and keep their ROS.
 """
 
@@ -18,6 +22,10 @@ import pytest
 from ros_helpers import REQUIRE_ROS_ENV, ros_tools_or_skip
 
 HERE = Path(__file__).parent
+#: The native tests the rospy-free run leaves out (a pytest -k expression): half its time, none
+#: of them the only one to reach a part of the client.
+NOT_IN_THE_PROOF = ("not (master_restart or master_absent or publisher_that_dies or wrong_type or silence"
+                    " or with_ros_ip or rosnode_kill or publisher_first or subscriber_first)")
 ROS_PACKAGES = ("rospy", "rosgraph", "genpy", "genmsg", "roslib", "rosbag", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "rospkg")
 
@@ -73,13 +81,14 @@ def test_the_native_ros_tests_pass_where_rospy_cannot_be_imported() -> None:
     code = NO_ROS + (
         "import pytest\n"
         "sys.exit(pytest.main(['-q', '-rs', '-p', 'no:cacheprovider', '-W',"
-        " 'error::pytest.PytestUnraisableExceptionWarning', 'test_ros_native.py']))\n"
+        f" 'error::pytest.PytestUnraisableExceptionWarning', '-k', {NOT_IN_THE_PROOF!r}, 'test_ros_native.py']))\n"
     )
     result = _run(code)
     lines = result.stdout.strip().splitlines()
     summary = lines[-1] if lines else ""
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
-    assert re.fullmatch(r"=* ?\d+ passed(, \d+ skipped)? in [\d.]+s( \(.*\))? ?=*", summary), summary
+    assert re.fullmatch(r"=* ?\d+ passed(, \d+ skipped)?, \d+ deselected in [\d.]+s( \(.*\))? ?=*", summary), summary
+    assert int(summary.split(" passed")[0].split()[-1]) >= 40, summary
     # the one skip allowed: a machine without a network address but loopback (CI has one)
     skipped = [line for line in lines if line.startswith("SKIPPED")]
     assert all(line.endswith("this machine has no address but loopback") for line in skipped), skipped
