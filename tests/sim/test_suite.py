@@ -138,7 +138,7 @@ def _tasks(n: int) -> list[S.SuiteTask]:
 @pytest.mark.slow
 @pytest.mark.parametrize("fn, timeout_s, reason", [
     (suite_helpers.crash_on_second, 300.0, "worker crashed (exit code 17)"),
-    (suite_helpers.hang_on_second, 25.0, "timed out after 25 s"),
+    (suite_helpers.hang_on_second, 12.0, "timed out after 12 s"),
 ])
 def test_a_crashing_or_hanging_worker_is_one_failed_run_not_a_lost_suite(fn, timeout_s, reason):
     tasks = _tasks(3)
