@@ -10,6 +10,7 @@ look-ahead came to follow the camera, 4 cm past its nearest ground: 0.347 m inst
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -107,7 +108,8 @@ def test_the_detector_beside_lane_perception_drives_what_it_drives_in_line():
     beside lane perception every frame still gets its own detections: the same commands."""
     from selfdrive.io.onnx import SHIPPED_MODEL_PATH, OnnxDetector
 
-    scenario = load_scenario("traffic-light")
+    # to just past the green (at 10.3 s): the red stop and the start again, what the detections drive
+    scenario = dataclasses.replace(load_scenario("traffic-light"), time_limit_s=12.0)
     runs = []
     for overlap in (False, True):
         cmds: list = []
@@ -117,4 +119,5 @@ def test_the_detector_beside_lane_perception_drives_what_it_drives_in_line():
         metrics = {k: v for k, v in report.metrics.items() if k != "real_time_factor"}  # wall clock
         runs.append((report.frames, metrics, report.events, cmds))
     assert runs[0][3] and runs[0] == runs[1]
-    assert any(e["kind"] == "red_stop" for e in runs[0][2])  # the model's detections mattered
+    kinds = [e["kind"] for e in runs[0][2]]
+    assert "red_stop" in kinds and "green_go" in kinds  # the model's detections mattered
