@@ -134,7 +134,7 @@ detector:
   max_rate_hz: 15.0
   letterbox_pad: null           # padding grey; null: from the model (114 for YOLOv5/Ultralytics)
   agnostic_nms: false           # true: NMS across classes
-  threads: 1                    # onnxruntime threads per inference (1 suits 2 shared cores)
+  threads: null                 # onnxruntime threads per inference; null: 2 in sim and replay, 1 in run
 
 run:
   command_rate_hz: 30.0

@@ -217,9 +217,9 @@ def int8_model_for(float_model: Path, given: str | None, frames: Sequence[np.nda
 def detector_figure(float_model: Path, int8_model: Path, frames: Sequence[np.ndarray], cfg: Any) -> Figure:
     """``detect`` of the int8 model against the float one, call by call on the same frames, with
     the config's thread count."""
-    from selfdrive.io.onnx import OnnxDetector
+    from selfdrive.io.onnx import OnnxDetector, detector_threads
 
-    n = cfg.detector.threads
+    n = detector_threads(cfg.detector.threads, in_line=True)
     with OnnxDetector(float_model, iou=cfg.detector.iou, intra_op_num_threads=n) as fp32, \
             OnnxDetector(int8_model, iou=cfg.detector.iou, intra_op_num_threads=n) as int8:
         t_int8, t_fp32 = interleaved([int8.detect, fp32.detect], frames, warm_up=5)
@@ -277,12 +277,14 @@ def _float_model(model: str | None, cfg: Any) -> Path | None:
 
 
 def _open(path: Path, cfg: Any) -> Any:
-    from selfdrive.io.onnx import OnnxDetector
+    from selfdrive.io.onnx import OnnxDetector, detector_threads
     from selfdrive.types import CLASS_NAMES
 
+    # as selfdrive sim opens it: the detector in the loop's thread
     conf = {name: cfg.signs.confidence.of(name) for name in CLASS_NAMES}
     return OnnxDetector(path, conf=conf, iou=cfg.detector.iou, pad_value=cfg.detector.letterbox_pad,
-                        agnostic=cfg.detector.agnostic_nms, intra_op_num_threads=cfg.detector.threads)
+                        agnostic=cfg.detector.agnostic_nms,
+                        intra_op_num_threads=detector_threads(cfg.detector.threads, in_line=True))
 
 
 def machine() -> dict[str, Any]:

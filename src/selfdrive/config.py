@@ -424,15 +424,17 @@ class DetectorConfig:
     letterbox_pad: int | None = None
     #: Class-agnostic NMS (overlapping boxes suppress each other whatever their class).
     agnostic_nms: bool = False
-    #: onnxruntime threads per inference. One suits 2 cores shared with lane perception and
-    #: the camera (measured, docs/models.md); more helps only with cores to spare.
-    threads: int = 1
+    #: onnxruntime threads per inference; None: two (at most the machine's cores) where the
+    #: detector runs in the loop's thread (``sim``, ``replay``: the other core idles during an
+    #: inference), one where it runs beside lane control (``run``: one suits 2 cores shared
+    #: with lane perception and the camera). Measured in docs/models.md.
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.letterbox_pad is not None and not 0 <= self.letterbox_pad <= 255:
             raise ValueError(f"letterbox_pad must be a grey in 0-255, got {self.letterbox_pad}")
-        if not 1 <= self.threads <= 64:
-            raise ValueError(f"threads must be 1-64, got {self.threads}")
+        if self.threads is not None and not 1 <= self.threads <= 64:
+            raise ValueError(f"threads must be 1-64 or null, got {self.threads}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 from pathlib import Path
@@ -357,6 +358,26 @@ def test_detector_sessions_sleep_between_runs_instead_of_spinning_on_the_cores()
     assert session_options().get_session_config_entry("session.intra_op.allow_spinning") == "0"
     assert session_options(1, spinning=True).get_session_config_entry("session.intra_op.allow_spinning") == "1"
     assert session_options(3).intra_op_num_threads == 3 and session_options(0).intra_op_num_threads == 1
+
+
+def test_the_cli_opens_the_model_with_two_threads_in_line_and_one_beside_lane_control():
+    import os
+
+    from selfdrive.cli.common import open_detector, sim_detector
+    from selfdrive.config import Config, DetectorConfig
+    from selfdrive.io.onnx import detector_threads
+
+    two = min(2, os.cpu_count() or 1)
+    assert detector_threads(None, in_line=True) == two and detector_threads(None, in_line=False) == 1
+    assert detector_threads(3, in_line=True) == 3 and detector_threads(3, in_line=False) == 3
+    cfg = Config()
+    assert cfg.detector.threads is None
+    with sim_detector("onnx", cfg) as sim, open_detector(None, cfg, in_line=True) as replay, \
+            open_detector(None, cfg) as run:
+        assert (sim.intra_op_num_threads, replay.intra_op_num_threads, run.intra_op_num_threads) == (two, two, 1)
+    pinned = dataclasses.replace(cfg, detector=DetectorConfig(threads=1))
+    with sim_detector("onnx", pinned) as sim:
+        assert sim.intra_op_num_threads == 1
 
 
 def test_provider_aliases_map_to_onnxruntime_names():

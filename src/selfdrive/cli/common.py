@@ -118,8 +118,10 @@ def refuse_int8(spec: str | None) -> None:
         raise DetectorError(INT8_NOT_SHIPPED)
 
 
-def open_detector(spec: str | None, cfg: Any, providers: str | None = None) -> Any:
-    """``none`` -> no detector; a path -> that ONNX model; default -> the shipped model if any."""
+def open_detector(spec: str | None, cfg: Any, providers: str | None = None, in_line: bool = False) -> Any:
+    """``none`` -> no detector; a path -> that ONNX model; default -> the shipped model if any.
+    ``in_line``: the loop runs it in its own thread (``sim``, ``replay``; see
+    :func:`selfdrive.io.onnx.detector_threads`)."""
     if spec is not None and spec.lower() == "none":
         return None
     refuse_int8(spec)
@@ -137,7 +139,7 @@ def open_detector(spec: str | None, cfg: Any, providers: str | None = None) -> A
     conf = {name: cfg.signs.confidence.of(name) for name in CLASS_NAMES}
     return onnx_io.OnnxDetector(path, conf=conf, iou=cfg.detector.iou, providers=providers,
                                 pad_value=cfg.detector.letterbox_pad, agnostic=cfg.detector.agnostic_nms,
-                                intra_op_num_threads=cfg.detector.threads)
+                                intra_op_num_threads=onnx_io.detector_threads(cfg.detector.threads, in_line))
 
 
 def sim_detector(spec: str, cfg: Any) -> Any:
@@ -145,14 +147,14 @@ def sim_detector(spec: str, cfg: Any) -> Any:
     if spec == "oracle":
         return "oracle"
     if spec == "onnx":
-        det = open_detector(None, cfg)
+        det = open_detector(None, cfg, in_line=True)
         if det is None:
             raise SourceError("No sign model is shipped yet; use --detector oracle or give a model path.")
         return det
     refuse_int8(spec)
     if not Path(spec).exists():
         raise SourceError(f"Detector '{spec}' is neither oracle, onnx nor an existing model file.")
-    return open_detector(spec, cfg)
+    return open_detector(spec, cfg, in_line=True)
 
 
 def parse_view(text: str | None) -> tuple[str, int] | None:

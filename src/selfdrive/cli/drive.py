@@ -94,7 +94,7 @@ def replay(
             detector: Any = RecordedDetector(source)
             click.echo("detector: the detections in the recording (give --detector to run a model)", err=True)
         else:
-            detector = open_detector(detector_spec, cfg)
+            detector = open_detector(detector_spec, cfg, in_line=True)  # replay steps frame by frame
         out.mkdir(parents=True, exist_ok=True)
         src_fps = getattr(source, "fps", None) or 30.0
         total = frame_total(source)

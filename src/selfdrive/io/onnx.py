@@ -233,12 +233,26 @@ def _parse_imgsz(text: str | None) -> tuple[int, int] | None:
 
 
 #: Intra-op threads of a detector session unless told otherwise. One: measured on the 2 shared
-#: cores, the closed loop with the shipped model ran as fast or faster with one thread than with
+#: cores, the closed loop with the shipped model in a thread of its own ran as fast or faster with one thread than with
 #: two (155-157 fps against 142-153 fps at load 5, 92-155 against 80-94 fps at load 6-8) for
 #: less CPU per frame (6.3 against 6.5-8.4 ms); the live loop's detector worker shares the
 #: cores with lane perception, and suite workers with each other. A robot with cores to spare
 #: can give more (``detector.threads``); results are the same for any count.
 DEFAULT_THREADS = 1
+
+
+#: onnxruntime threads for a detector in the loop's thread (``detector.threads`` null): the
+#: other core is idle during an inference there (measured: docs/models.md, session options)
+IN_LINE_THREADS = 2
+
+
+def detector_threads(threads: int | None, in_line: bool) -> int:
+    """The intra-op thread count for ``detector.threads``: itself, or where it is None two (at
+    most the machine's cores) for a detector in the loop's thread, one for one beside lane
+    control (:data:`DEFAULT_THREADS`)."""
+    if threads is not None:
+        return int(threads)
+    return max(1, min(IN_LINE_THREADS, os.cpu_count() or 1)) if in_line else DEFAULT_THREADS
 
 
 def session_options(intra_op_num_threads: int = DEFAULT_THREADS, spinning: bool = False) -> object:
@@ -306,6 +320,8 @@ class OnnxDetector(Closing):
         self.iou = float(iou)
         self.max_det = int(max_det)
         self.agnostic = bool(agnostic)
+        #: onnxruntime's intra-op threads per inference (see :func:`session_options`)
+        self.intra_op_num_threads = max(1, int(intra_op_num_threads))
         try:
             self._session = ort.InferenceSession(
                 str(self.path),
