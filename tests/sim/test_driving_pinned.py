@@ -18,7 +18,7 @@ import json
 
 import pytest
 
-from selfdrive.io.onnx import OnnxDetector
+from selfdrive.io.onnx import OnnxDetector, detector_threads
 from selfdrive.sim.runner import run_scenario
 from selfdrive.sim.scenario import load_scenario
 from selfdrive.types import CLASS_NAMES
@@ -93,7 +93,7 @@ def drive(kind: str) -> dict:
     cfg = scenario.build_config()
     detector = "oracle" if kind == "oracle" else OnnxDetector(
         conf={c: cfg.signs.confidence.of(c) for c in CLASS_NAMES}, iou=cfg.detector.iou,
-        pad_value=cfg.detector.letterbox_pad)
+        pad_value=cfg.detector.letterbox_pad, intra_op_num_threads=detector_threads(cfg.detector.threads, True))
     digest = hashlib.sha256()
     report, _ = run_scenario(scenario, detector=detector,
                              sinks=[lambda rec: digest.update(json.dumps(rec.telemetry()["cmd"]).encode())])

@@ -59,12 +59,13 @@ def test_the_same_seed_gives_the_same_run():
 
 @pytest.mark.parametrize("name", ["full-mission", "full-mission-noise", "full-mission-differential"])
 def test_the_shipped_sign_model_drives_the_mission_with_the_oracles_thresholds(name):
-    from selfdrive.io.onnx import OnnxDetector
+    from selfdrive.io.onnx import OnnxDetector, detector_threads
 
     sc = load_scenario(name)
     cfg = sc.build_config()
     conf = {c: cfg.signs.confidence.of(c) for c in ("go", "right", "park", "red", "green", "crosswalk")}
-    report, _ = run_scenario(sc, seed=0, detector=OnnxDetector(conf=conf, iou=cfg.detector.iou), config=cfg)
+    det = OnnxDetector(conf=conf, iou=cfg.detector.iou, intra_op_num_threads=detector_threads(None, in_line=True))
+    report, _ = run_scenario(sc, seed=0, detector=det, config=cfg)
     assert report.success, report.failures
     kinds = [e["kind"] for e in report.events]
     for kind in ("red_stop", "green_go", "right_turn", "right_turn_done", "parked"):
