@@ -101,3 +101,13 @@ def test_a_sign_read_as_two_classes_counts_as_the_class_read_most():
     for i in range(12):
         more = lm.observe(more, "park", [(2.0, -0.3, math.nan)], 1.0 + i / 30, 0.25)
     assert lm.best(more, "park", 4, 0.05, 0.05, rivals=("right", "go"), rival_gate_m=0.25) is not None
+
+
+def test_a_landmarks_position_and_spread_are_worked_out_once_and_never_change_what_it_equals():
+    pts = ((1.0, 2.0, math.nan, 0.0), (1.2, 2.1, math.nan, 0.1), (0.9, 1.8, math.nan, 0.2))
+    a, b = lm.Landmark("park", pts), lm.Landmark("park", pts)
+    assert a.position == (1.0, 2.0) and a.position is a.position  # the median, kept
+    assert a.spread_m == pytest.approx(math.hypot(0.2, 0.1)) and a.spread_m is a.spread_m
+    assert a == b and hash(a.points) == hash(b.points) and "_position" not in repr(a)
+    grown = lm.observe((a,), "park", [(1.1, 2.2, math.nan)], 0.3, 0.5)[0]
+    assert grown.position == (1.05, 2.05)  # a new landmark: its own median

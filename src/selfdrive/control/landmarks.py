@@ -16,7 +16,7 @@ reactions (control/seen.py) forget landmarks unseen for ``signs.cue_forget_s`` u
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from selfdrive.types import Twist
 
@@ -69,6 +69,10 @@ class Landmark:
     kind: str
     points: tuple[tuple[float, float, float, float], ...]
     used: bool = False
+    # the position and spread, worked out once when first asked for (a landmark never changes;
+    # the driver asks every frame of every landmark it keeps)
+    _position: tuple[float, float] | None = field(default=None, init=False, repr=False, compare=False)
+    _spread_m: float | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def first_t_s(self) -> float:
@@ -80,7 +84,11 @@ class Landmark:
 
     @property
     def position(self) -> tuple[float, float]:
-        return _median([p[0] for p in self.points]), _median([p[1] for p in self.points])
+        pos = self._position
+        if pos is None:
+            pos = _median([p[0] for p in self.points]), _median([p[1] for p in self.points])
+            object.__setattr__(self, "_position", pos)
+        return pos
 
     @property
     def value(self) -> float:
@@ -100,8 +108,12 @@ class Landmark:
     @property
     def spread_m(self) -> float:
         """Median distance of the sightings from their median position."""
-        mx, my = self.position
-        return _median([math.hypot(p[0] - mx, p[1] - my) for p in self.points])
+        spread = self._spread_m
+        if spread is None:
+            mx, my = self.position
+            spread = _median([math.hypot(p[0] - mx, p[1] - my) for p in self.points])
+            object.__setattr__(self, "_spread_m", spread)
+        return spread
 
     def confirmed(self, hits: int, confirm_s: float, spread_m: float) -> bool:
         return (len(self.points) >= hits and self.last_t_s - self.first_t_s >= confirm_s
