@@ -233,11 +233,12 @@ def _parse_imgsz(text: str | None) -> tuple[int, int] | None:
 
 
 #: Intra-op threads of a detector session unless told otherwise. One: measured on the 2 shared
-#: cores, the closed loop with the shipped model in a thread of its own ran as fast or faster with one thread than with
-#: two (155-157 fps against 142-153 fps at load 5, 92-155 against 80-94 fps at load 6-8) for
-#: less CPU per frame (6.3 against 6.5-8.4 ms); the live loop's detector worker shares the
-#: cores with lane perception, and suite workers with each other. A robot with cores to spare
-#: can give more (``detector.threads``); results are the same for any count.
+#: cores, the closed loop with the shipped model in a thread of its own ran as fast or faster
+#: with one thread than with two (155-157 fps against 142-153 fps at load 5, 92-155 against
+#: 80-94 fps at load 6-8) for less CPU per frame (6.3 against 6.5-8.4 ms); the live loop's
+#: detector worker shares the cores with lane perception, and suite workers with each other.
+#: A robot with cores to spare can give more (``detector.threads``); results are the same for
+#: any count.
 DEFAULT_THREADS = 1
 
 

@@ -174,12 +174,11 @@ class Route:
         p = self._pieces[i]
         u = s - p.s0_m
         k = p.curvature_1pm
+        yaw = p.yaw0_rad + k * u
         if k == 0.0:
             x = p.x0_m + u * float(np.cos(p.yaw0_rad))
             y = p.y0_m + u * float(np.sin(p.yaw0_rad))
-            yaw = p.yaw0_rad + k * u
         else:
-            yaw = p.yaw0_rad + k * u
             x = p.x0_m + (float(np.sin(yaw)) - float(np.sin(p.yaw0_rad))) / k
             y = p.y0_m - (float(np.cos(yaw)) - float(np.cos(p.yaw0_rad))) / k
         return Pose2D(x, y, float(wrap_angle(yaw)))
