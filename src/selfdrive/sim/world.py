@@ -238,10 +238,8 @@ class Route:
     def _pieces_near(self, lo: float, hi: float) -> tuple[_Piece, ...]:
         """The pieces within a millimetre of the arc-length window [lo, hi] (around the loop
         if closed), in route order."""
-        lo, hi = lo - 1e-3, hi + 1e-3
-        shifts = (-self.length_m, 0.0, self.length_m) if self.closed else (0.0,)
-        return tuple(p for p in self._pieces
-                     if any(lo + sh <= p.s0_m + p.length_m and hi + sh >= p.s0_m for sh in shifts))
+        loop = self.length_m if self.closed else None
+        return tuple(p for p in self._pieces if _clamp_u_to_window(p, lo - 1e-3, hi + 1e-3, loop) is not None)
 
     def _nearest(self, pieces: Sequence[_Piece], x_m: float, y_m: float, hint_s_m: float | None,
                  window_m: float) -> tuple[float, float]:
