@@ -216,7 +216,7 @@ def int8_model_for(float_model: Path, given: str | None, frames: Sequence[np.nda
 
 def detector_figure(float_model: Path, int8_model: Path, frames: Sequence[np.ndarray], cfg: Any) -> Figure:
     """``detect`` of the int8 model against the float one, call by call on the same frames, with
-    the config's thread count."""
+    the config's thread count (null: as in the loop's thread, ``detector_threads``)."""
     from selfdrive.io.onnx import OnnxDetector, detector_threads
 
     n = detector_threads(cfg.detector.threads, in_line=True)
