@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -43,13 +44,15 @@ def images(n: int, spec: SignNetSpec, seed: int = 1) -> torch.Tensor:
     return torch.rand(n, 3, spec.input_h_px, spec.input_w_px, generator=gen)
 
 
-def test_an_onnx_export_loads_back_into_a_network_that_computes_the_same(tmp_path):
-    source = trained_looking(TINY)
+@pytest.mark.parametrize("activation", ["silu", "relu"])
+def test_an_onnx_export_loads_back_into_a_network_that_computes_the_same(tmp_path, activation):
+    spec = dataclasses.replace(TINY, activation=activation)
+    source = trained_looking(spec)
     path = export_onnx(source, tmp_path / "src.onnx")
-    net = SignNet(TINY)
-    info = load_init(net, path, images(16, TINY))
+    net = SignNet(spec)
+    info = load_init(net, path, images(16, spec))
     assert info["kind"] == "onnx" and len(info["sha256"]) == 64
-    x = images(3, TINY, seed=7)  # not the calibration images
+    x = images(3, spec, seed=7)  # not the calibration images
     with torch.no_grad():
         want = ExportedSignNet(source).eval()(x)
         got = ExportedSignNet(net).eval()(x)
@@ -87,6 +90,18 @@ def test_an_export_of_other_widths_is_refused_naming_the_convolution(tmp_path):
         load_init(other, path, images(2, TINY))
 
 
+def test_an_export_of_the_other_activation_is_refused(tmp_path):
+    path = export_onnx(trained_looking(dataclasses.replace(TINY, activation="relu")), tmp_path / "relu.onnx")
+    with pytest.raises(DetectorError, match="is a relu network but the network to train uses silu; "
+                                            "train with --activation relu"):
+        load_init(SignNet(TINY), path, images(2, TINY))
+
+
+def test_an_unknown_activation_is_refused():
+    with pytest.raises(ValueError, match="activation 'gelu' is not one of"):
+        SignNetSpec(activation="gelu")
+
+
 def test_a_model_that_is_not_a_signnet_is_refused(tmp_path):
     path = export_onnx(trained_looking(TINY), tmp_path / "tiny.onnx")
     proto = onnx.load(str(path))
@@ -101,7 +116,7 @@ def test_a_model_that_is_not_a_signnet_is_refused(tmp_path):
 def test_a_checkpoint_of_another_spec_is_refused(tmp_path):
     other = SignNetSpec(input_w_px=160, input_h_px=128, widths=TINY.widths)
     _save(tmp_path / "other.pt", SignNet(other), other, CLASS_NAMES, {})
-    with pytest.raises(DetectorError, match="train with the same --input and --widths"):
+    with pytest.raises(DetectorError, match="train with the same --input, --widths and --activation"):
         load_init(SignNet(TINY), tmp_path / "other.pt", images(2, TINY))
 
 

@@ -107,3 +107,22 @@ def test_two_iterations_of_training_export_a_model_the_adapter_runs(tiny_set, tm
         assert d.class_name in CLASS_NAMES
         assert 0.0 <= d.box_px[0] <= d.box_px[2] <= 640.0
         assert 0.0 <= d.box_px[1] <= d.box_px[3] <= 480.0
+
+
+def test_a_relu_network_trains_and_exports_with_its_activation_folded_into_the_convolutions(tiny_set, tmp_path):
+    import onnx
+
+    out = tmp_path / "relu.onnx"
+    cfg = TrainConfig(
+        data=(str(tiny_set),), out=str(out), workdir=str(tmp_path / "run"), epochs=1, batch=3,
+        max_iters=1, widths=TINY.widths, activation="relu", input_w_px=TINY.input_w_px,
+        input_h_px=TINY.input_h_px, warmup_iters=1,
+    )
+    train(cfg, log=lambda _msg: None)
+    proto = onnx.load(str(out))
+    ops = [node.op_type for node in proto.graph.node]
+    assert ops.count("Relu") == 24  # one after each convolution but the three heads
+    assert ops.count("Sigmoid") == 9  # centre, size and scores of each grid's decoding, nothing else
+    meta = {prop.key: prop.value for prop in proto.metadata_props}
+    assert meta["activation"] == "relu"
+    assert OnnxDetector(out, conf=0.01).detect(np.full((480, 640, 3), 90, np.uint8)) is not None

@@ -68,6 +68,7 @@ def export_onnx(
         "author": "selfdrive",
         "description": "SignNet: JetAuto signs and lights, trained on selfdrive's simulator",
         "widths": json.dumps(list(spec.widths)),
+        "activation": spec.activation,
         "letterbox_pad": str(int(letterbox_pad)),
     }
     metadata.update(extra_metadata or {})

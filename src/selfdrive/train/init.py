@@ -62,7 +62,7 @@ def _load_checkpoint(net: SignNet, path: Path) -> None:
     if spec != net.spec:
         raise DetectorError(
             f"Init checkpoint '{path}' is a {spec} but the network to train is a {net.spec}; "
-            "train with the same --input and --widths."
+            "train with the same --input, --widths and --activation."
         )
     net.load_state_dict(state)
 
@@ -108,6 +108,14 @@ def _onnx_convs(path: Path) -> tuple[list[tuple[np.ndarray, np.ndarray | None]],
 
 def _load_onnx(net: SignNet, path: Path, calibration: torch.Tensor) -> float:
     convs, proto = _onnx_convs(path)
+    meta = {prop.key: prop.value for prop in proto.metadata_props}
+    # exports before the activation was recorded are all SiLU networks
+    activation = meta.get("activation", "silu")
+    if activation != net.spec.activation:
+        raise DetectorError(
+            f"Init model '{path}' is a {activation} network but the network to train uses "
+            f"{net.spec.activation}; train with --activation {activation}."
+        )
     order = conv_order(net)
     if len(convs) != len(order):
         raise DetectorError(

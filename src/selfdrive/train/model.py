@@ -32,16 +32,27 @@ except ImportError as err:  # pragma: no cover - exercised only without torch
 STRIDES_PX: tuple[int, ...] = (8, 16, 32)
 #: The prior box side of each grid, in input pixels (a cell predicts 0..4 priors).
 PRIORS_PX: tuple[float, ...] = (24.0, 64.0, 160.0)
+#: The activations a SignNet may use. ReLU folds into a convolution in onnxruntime (and into
+#: an int8 convolution's output range); SiLU is an operator of its own after each one.
+ACTIVATIONS: dict[str, type[nn.Module]] = {"silu": nn.SiLU, "relu": nn.ReLU}
 
 
 @dataclass(frozen=True, slots=True)
 class SignNetSpec:
-    """The shape of a SignNet: input size (pixels), class count and stage widths."""
+    """The shape of a SignNet: input size (pixels), class count, stage widths and the
+    activation after each convolution (``"silu"`` or ``"relu"``)."""
 
     input_w_px: int = 320
     input_h_px: int = 256
     num_classes: int = 6
     widths: tuple[int, ...] = (16, 32, 48, 64, 96)
+    activation: str = "silu"
+
+    def __post_init__(self) -> None:
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"SignNet activation {self.activation!r} is not one of {sorted(ACTIVATIONS)}."
+            )
 
     def grid_sizes(self) -> tuple[tuple[int, int], ...]:
         """(height, width) in cells of each prediction grid."""
@@ -53,11 +64,11 @@ class SignNetSpec:
 
 
 class ConvBnAct(nn.Module):
-    def __init__(self, c_in: int, c_out: int, k: int = 3, s: int = 1) -> None:
+    def __init__(self, c_in: int, c_out: int, k: int = 3, s: int = 1, act: str = "silu") -> None:
         super().__init__()
         self.conv = nn.Conv2d(c_in, c_out, k, s, k // 2, bias=False)
         self.bn = nn.BatchNorm2d(c_out, eps=1e-3, momentum=0.03)
-        self.act = nn.SiLU()
+        self.act = ACTIVATIONS[act]()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.act(self.bn(self.conv(x)))
@@ -66,10 +77,10 @@ class ConvBnAct(nn.Module):
 class Residual(nn.Module):
     """x + conv3x3(conv1x1(x)): a cheap block that deepens a stage without changing its shape."""
 
-    def __init__(self, c: int) -> None:
+    def __init__(self, c: int, act: str = "silu") -> None:
         super().__init__()
-        self.a = ConvBnAct(c, c // 2, 1)
-        self.b = ConvBnAct(c // 2, c, 3)
+        self.a = ConvBnAct(c, c // 2, 1, act=act)
+        self.b = ConvBnAct(c // 2, c, 3, act=act)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x + self.b(self.a(x))
@@ -83,16 +94,24 @@ class SignNet(nn.Module):
         super().__init__()
         self.spec = spec
         c1, c2, c3, c4, c5 = spec.widths
-        self.stem = nn.Sequential(ConvBnAct(3, c1, 3, 2), ConvBnAct(c1, c2, 3, 2), Residual(c2))
-        self.stage3 = nn.Sequential(ConvBnAct(c2, c3, 3, 2), Residual(c3), Residual(c3))
-        self.stage4 = nn.Sequential(ConvBnAct(c3, c4, 3, 2), Residual(c4), Residual(c4))
-        self.stage5 = nn.Sequential(ConvBnAct(c4, c5, 3, 2), Residual(c5))
+        act = spec.activation
+
+        def cba(c_in: int, c_out: int, k: int = 3, s: int = 1) -> ConvBnAct:
+            return ConvBnAct(c_in, c_out, k, s, act=act)
+
+        def res(c: int) -> Residual:
+            return Residual(c, act=act)
+
+        self.stem = nn.Sequential(cba(3, c1, 3, 2), cba(c1, c2, 3, 2), res(c2))
+        self.stage3 = nn.Sequential(cba(c2, c3, 3, 2), res(c3), res(c3))
+        self.stage4 = nn.Sequential(cba(c3, c4, 3, 2), res(c4), res(c4))
+        self.stage5 = nn.Sequential(cba(c4, c5, 3, 2), res(c5))
         self.up = nn.Upsample(scale_factor=2.0, mode="nearest")
-        self.lat5 = ConvBnAct(c5, c4, 1)
-        self.fuse4 = nn.Sequential(ConvBnAct(2 * c4, c4, 1), ConvBnAct(c4, c4, 3))
-        self.lat4 = ConvBnAct(c4, c3, 1)
-        self.fuse3 = nn.Sequential(ConvBnAct(2 * c3, c3, 1), ConvBnAct(c3, c3, 3))
-        self.tail5 = ConvBnAct(c5, c5, 3)
+        self.lat5 = cba(c5, c4, 1)
+        self.fuse4 = nn.Sequential(cba(2 * c4, c4, 1), cba(c4, c4, 3))
+        self.lat4 = cba(c4, c3, 1)
+        self.fuse3 = nn.Sequential(cba(2 * c3, c3, 1), cba(c3, c3, 3))
+        self.tail5 = cba(c5, c5, 3)
         no = 5 + spec.num_classes
         self.heads = nn.ModuleList(nn.Conv2d(c, no, 1) for c in (c3, c4, c5))
         self._init_head_biases()

@@ -35,6 +35,7 @@ from selfdrive.perception.yolo import Letterbox, boxes_to_letterbox, letterbox_p
 from selfdrive.train.evaluate import LabelledImage, load_set, score_detections
 from selfdrive.train.export import TRAIN_PAD_VALUE, export_onnx
 from selfdrive.train.model import (
+    ACTIVATIONS,
     PRIORS_PX,
     STRIDES_PX,
     ExportedSignNet,
@@ -66,6 +67,8 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     widths: tuple[int, ...] = (16, 32, 48, 64, 96)
+    #: "silu" (the shipped model's) or "relu" (folds into each convolution)
+    activation: str = "silu"
     input_w_px: int = 320
     input_h_px: int = 256
     val_fraction: float = 0.05
@@ -271,7 +274,9 @@ def train(cfg: TrainConfig, log=print) -> dict:
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     class_names = read_class_names(cfg.data[0])
-    spec = SignNetSpec(cfg.input_w_px, cfg.input_h_px, len(class_names), tuple(cfg.widths))
+    spec = SignNetSpec(
+        cfg.input_w_px, cfg.input_h_px, len(class_names), tuple(cfg.widths), cfg.activation
+    )
     items = [item for folder in cfg.data for item in load_set(folder)]
     if cfg.limit:
         items = items[: cfg.limit]
@@ -414,6 +419,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--widths", default="16,32,48,64,96", help="five stage widths")
     parser.add_argument("--input", default="320x256", help="network input WxH in pixels")
+    parser.add_argument("--activation", default="silu", choices=sorted(ACTIVATIONS),
+                        help="after each convolution (relu folds into it)")
     parser.add_argument("--val-fraction", type=float, default=0.05)
     parser.add_argument("--val-every", type=int, default=2)
     parser.add_argument("--max-iters", type=int, default=None, help="stop after N iterations")
@@ -434,6 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         seed=args.seed,
         threads=args.threads,
         widths=tuple(int(v) for v in args.widths.split(",")),
+        activation=args.activation,
         input_w_px=w_px,
         input_h_px=h_px,
         val_fraction=args.val_fraction,
