@@ -75,8 +75,10 @@ LABEL_RANGE_M = 5.0
 #: Generated mission worlds of a set with seed ``seed`` have the world seeds
 #: ``GENERATED_SEED_BASE + 1000 * seed + k``, k = 0, 1, ...
 GENERATED_SEED_BASE = 100_000
-#: ... drawn by this generator version (the shipped model's training set was drawn by it; a
-#: newer version moves right signs, and would change the set).
+#: ... drawn by this generator version (a newer version moves right signs, and would change
+#: the set). The shipped model's training set was drawn on its branch by version 3, which is
+#: not drawable any more: a set written now has version 4's generated worlds (the mission and
+#: random-track views are the same).
 GENERATED_VERSION = 4
 
 
