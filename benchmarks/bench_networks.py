@@ -27,6 +27,7 @@ import numpy as np
 
 from selfdrive.bench import rendered_frames
 from selfdrive.io.onnx import SHIPPED_MODEL_PATH, OnnxDetector
+from selfdrive.types import CLASS_NAMES
 
 #: The shapes of docs/models.md's table: activation, the five stage widths, input WxH.
 DEFAULT_SHAPES = (
@@ -47,7 +48,7 @@ def parse_shape(text: str):
     try:
         activation, widths, size = text.split(":")
         w_px, h_px = (int(v) for v in size.lower().split("x"))
-        return SignNetSpec(w_px, h_px, 6, tuple(int(v) for v in widths.split(",")), activation)
+        return SignNetSpec(w_px, h_px, len(CLASS_NAMES), tuple(int(v) for v in widths.split(",")), activation)
     except ValueError as err:
         raise SystemExit(f"bench_networks: shape '{text}' is not activation:w1,w2,w3,w4,w5:WxH ({err})") from None
 

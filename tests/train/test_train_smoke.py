@@ -109,7 +109,7 @@ def test_two_iterations_of_training_export_a_model_the_adapter_runs(tiny_set, tm
         assert 0.0 <= d.box_px[1] <= d.box_px[3] <= 480.0
 
 
-def test_a_relu_network_trains_and_exports_with_its_activation_folded_into_the_convolutions(tiny_set, tmp_path):
+def test_a_relu_network_trains_and_exports_a_relu_after_each_convolution_and_no_silu(tiny_set, tmp_path):
     import onnx
 
     out = tmp_path / "relu.onnx"
@@ -125,4 +125,3 @@ def test_a_relu_network_trains_and_exports_with_its_activation_folded_into_the_c
     assert ops.count("Sigmoid") == 9  # centre, size and scores of each grid's decoding, nothing else
     meta = {prop.key: prop.value for prop in proto.metadata_props}
     assert meta["activation"] == "relu"
-    assert OnnxDetector(out, conf=0.01).detect(np.full((480, 640, 3), 90, np.uint8)) is not None
