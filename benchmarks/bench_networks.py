@@ -18,14 +18,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
-
-from selfdrive.bench import rendered_frames
+from selfdrive.bench import interleaved, rendered_frames, timing
 from selfdrive.io.onnx import SHIPPED_MODEL_PATH, OnnxDetector
 from selfdrive.types import CLASS_NAMES
 
@@ -83,22 +79,12 @@ def main() -> int:
         entries += [(f"untrained {text}", export_shape(text, Path(tmp))) for text in shapes]
         entries += [(m, Path(m)) for m in args.model]
         dets = [(label, OnnxDetector(path, intra_op_num_threads=args.threads)) for label, path in entries]
-        for _, det in dets:  # warm up
-            for image in frames[:5]:
-                det.detect(image)
-        times: dict[str, list[float]] = {label: [] for label, _ in dets}
-        for _ in range(args.repeats):
-            for image in frames:
-                for label, det in dets:
-                    t0 = time.perf_counter()
-                    det.detect(image)
-                    times[label].append(time.perf_counter() - t0)
-    base = statistics.median(times[dets[0][0]])
+        samples_ms = interleaved([det.detect for _, det in dets], frames * args.repeats, warm_up=5)
+    rows = [timing(label, ms) for (label, _), ms in zip(dets, samples_ms, strict=True)]
     print(f"detect on {len(frames)} rendered 640x480 frames x {args.repeats}, {args.threads} intra-op threads")
-    for label, samples in times.items():
-        median = statistics.median(samples)
-        print(f"{label:44s} median {median * 1e3:6.2f} ms  p95 {np.percentile(samples, 95) * 1e3:6.2f} ms  "
-              f"x{base / median:4.2f} the shipped model's speed")
+    for row in rows:
+        print(f"{row.name:44s} median {row.median_ms:6.2f} ms  p95 {row.p95_ms:6.2f} ms  "
+              f"x{rows[0].median_ms / row.median_ms:4.2f} the shipped model's speed")
     return 0
 
 
