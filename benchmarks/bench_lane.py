@@ -10,9 +10,11 @@ same machine load:
 - ``observe_lane``: the original chain on its three ROI strips only (the yellow line);
 - ``observe_lane_full_frame``: the original's order of work, the whole frame then crop.
 
-Prints each median in ms and the ratios. A synthetic frame is measured, and, if the
-simulator's renderer is available, rendered frames of the built-in mission (straights,
-curves, the crosswalk, the junction).
+Prints each median in ms and the ratios; then, on the rendered frames, road perception cut
+after each of its stages (the colour scan; its runs put on the ground; tracks and fits;
+the whole of ``observe_road``) beside the original chain, with the 8x target in this run.
+A synthetic frame is measured, and, if the simulator's renderer is available, rendered
+frames of the built-in mission (straights, curves, the crosswalk, the junction).
 """
 
 from __future__ import annotations
@@ -141,6 +143,55 @@ def report(name: str, images: list[np.ndarray], cfg: LaneConfig, cam: CameraConf
           f"({inter['observe_lane_full_frame']:.3f})   full frame / road {ms['observe_lane_full_frame'] / road:.1f}x")
 
 
+def stage_fns(cfg: LaneConfig, cam: CameraConfig) -> dict:
+    """Road perception cut after each of its stages (see selfdrive.perception.road): what the
+    chain costs up to there. Each runs on the frame's own scan geometry (cached, as in the
+    chain)."""
+    from selfdrive.perception import road
+
+    def geo(im: np.ndarray) -> road.ScanGeometry:
+        return road.scan_geometry(cam, cfg, im.shape[1], im.shape[0])
+
+    def scan_ground(im: np.ndarray) -> object:
+        g = geo(im)
+        r, c0, c1 = road._scan(im, cfg, g)
+        return road._on_ground(g, r, c0, c1) if len(r) else None
+
+    return {
+        "colour scan (rows, LAB, runs)": lambda im: road._scan(im, cfg, geo(im)),
+        "+ runs on the ground": scan_ground,
+        "+ tracks and fits, one scan": lambda im: road._observe_rows(im, cfg, geo(im)),
+        "observe_road (+ denser rescan)": lambda im: observe_road(im, cfg, cam),
+        "original full-frame chain": lambda im: observe_lane_full_frame(im, cfg),
+    }
+
+
+def report_stages(images: list[np.ndarray], cfg: LaneConfig, cam: CameraConfig, reps: int) -> None:
+    """Median ms of road perception cut after each stage, the stages taking turns call by call
+    on the same frames, beside the original chain and its eighth (issue 13's 8x target)."""
+    fns = stage_fns(cfg, cam)
+    clock = time.perf_counter_ns
+    for _ in range(20):
+        for im in images:
+            for f in fns.values():
+                f(im)
+    times: dict[str, list[int]] = {k: [] for k in fns}
+    for _ in range(max(1, reps // 4)):
+        for im in images:
+            for name, f in fns.items():
+                t0 = clock()
+                f(im)
+                times[name].append(clock() - t0)
+    med = {k: statistics.median(v) / 1e6 for k, v in times.items()}
+    full = med["observe_road (+ denser rescan)"]
+    original = med["original full-frame chain"]
+    print(f"road perception by stage ({len(images)} frame(s); cumulative, call by call):")
+    for name, ms in med.items():
+        share = f"{100 * ms / full:5.1f} % of observe_road" if name != "original full-frame chain" else ""
+        print(f"  {name:32s} median {ms:.3f} ms  {share}")
+    print(f"  target: <= 0.15 ms and >= 8x the original chain, i.e. <= {original / 8:.3f} ms in this run")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=1000, help="timed passes per chain")
@@ -154,6 +205,7 @@ def main() -> None:
             road = observe_road(img, cfg, cam).road
             print(f"  (simulator '{name}': {road.seen.value} lines, width {road.width_m:.3f} m)")
         report("simulator", [img for _, img in sim], cfg, cam, max(1, args.reps // len(sim)))
+        report_stages([img for _, img in sim], cfg, cam, max(1, args.reps // len(sim)))
 
 
 if __name__ == "__main__":
