@@ -169,20 +169,11 @@ def stage_fns(cfg: LaneConfig, cam: CameraConfig) -> dict:
 def report_stages(images: list[np.ndarray], cfg: LaneConfig, cam: CameraConfig, reps: int) -> None:
     """Median ms of road perception cut after each stage, the stages taking turns call by call
     on the same frames, beside the original chain and its eighth (issue 13's 8x target)."""
+    from selfdrive.bench import interleaved
+
     fns = stage_fns(cfg, cam)
-    clock = time.perf_counter_ns
-    for _ in range(20):
-        for im in images:
-            for f in fns.values():
-                f(im)
-    times: dict[str, list[int]] = {k: [] for k in fns}
-    for _ in range(max(1, reps // 4)):
-        for im in images:
-            for name, f in fns.items():
-                t0 = clock()
-                f(im)
-                times[name].append(clock() - t0)
-    med = {k: statistics.median(v) / 1e6 for k, v in times.items()}
+    times = interleaved(list(fns.values()), images * max(1, reps // 4), warm_up=20 * len(images))
+    med = {k: statistics.median(v) for k, v in zip(fns, times)}
     full = med["observe_road (+ denser rescan)"]
     original = med["original full-frame chain"]
     print(f"road perception by stage ({len(images)} frame(s); cumulative, call by call):")
