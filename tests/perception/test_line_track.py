@@ -61,7 +61,9 @@ def test_a_dashed_line_alone_gives_the_lane_in_every_frame_with_its_points_acros
         assert r.near_centre.lateral_at(r.range_m[0]) == pytest.approx(-offset, abs=0.004)
         assert math.degrees(r.near_centre.heading_at(r.range_m[0])) == pytest.approx(0.0, abs=1.0)
         assert len(r.left.points_m) > 0
-    assert np.mean([len(f.road.left.points_m) for _, f in frames]) > 2 * np.mean(
+    # more points than one frame's (the memory holds one per cell of a fine grid: about twice
+    # a frame's here)
+    assert np.mean([len(f.road.left.points_m) for _, f in frames]) > 1.5 * np.mean(
         [len(o.road.left.points_m) for o, _ in frames if o.road.left is not None])
 
 
@@ -98,3 +100,30 @@ def test_points_are_forgotten_once_the_robot_drove_past_the_memory():
     mem, _ = line_track.fill(mem, dataclasses.replace(obs, road=dataclasses.replace(obs.road, left=None)), NO_WHITE,
                              geo)
     assert n > 0 and len(mem.points["yellow"]) == 0
+
+
+def test_remembered_dashes_do_not_outweigh_the_solid_line_at_a_curve_s_start():
+    """Approaching a tight right curve (R 0.40) beside a dashed left line: the memory holds each
+    dash, seen in tens of frames, as one point per cell of a fine ground grid, so the solid
+    right line that already bends still counts in the joint near fit, and the road's memory
+    learns the curve before the robot reaches it. Counting every remembered point, the
+    dashes' hundreds of straight points outweighed the bend, no arc fitted both lines, and
+    there was no near measurement for 0.2 m of travel while the curve's start came near."""
+    lane = dataclasses.replace(LANE, width_m=0.374)
+    world = World.from_spec({"lane_width_m": 0.374, "yellow_dash": {"dash_m": 0.09, "gap_m": 0.13},
+                             "route": [{"straight": 2.0}, {"arc": {"radius_m": 0.40, "angle_deg": -180.0}}]})
+    renderer = Renderer(world, CameraSpec())
+    geo = scan_geometry(CAM, lane, 640, 480)
+    mem, seen = line_track.LineMemory(), {}
+    for i, s_m in enumerate(np.arange(1.2, 1.72, STEP_M)):
+        obs = observe_road(renderer.render(world.route.pose_at(float(s_m)), 0.0), lane, CAM)
+        mem = line_track.move(mem, STEP_M if i else 0.0, 0.0)
+        mem, filled = line_track.fill(mem, obs, lane, geo)
+        seen[round(2.0 - float(s_m), 3)] = filled.road.near_curvature_1pm
+    assert mem.dashed("yellow") and len(mem.points["yellow"]) > 200
+    # on the straight, the curve still far: straight
+    assert all(k is not None and abs(k) < 0.2 for d, k in seen.items() if d > 0.75)
+    # while the curve's start comes near: measured in every frame, and then bending right
+    # (the centre's curvature is -1 / 0.40 m)
+    assert all(k is not None for d, k in seen.items() if d <= 0.7)
+    assert np.median([k for d, k in seen.items() if d <= 0.42]) < -2.0

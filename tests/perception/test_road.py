@@ -354,3 +354,31 @@ def test_a_near_fit_tighter_than_the_lane_allows_is_no_measurement(line_radius_m
         assert centre.curvature_1pm == pytest.approx(-1.0 / (line_radius_m - 0.20), rel=1e-3)
     else:
         assert centre is None and at_m == 0.0
+
+
+def _entry_points(x_m: np.ndarray, offset_m: float, start_m: float, radius_m: float) -> np.ndarray:
+    """y of a line ``offset_m`` left of a centre that runs straight along +x up to ``start_m``
+    and from there bends right on a circle of ``radius_m`` (the line's radius: R - offset)."""
+    r = radius_m - offset_m
+    d = np.clip(x_m - start_m, 0.0, None)
+    return np.where(x_m <= start_m, offset_m, offset_m - r + np.sqrt(np.clip(r * r - d * d, 0.0, None)))
+
+
+def test_a_long_near_span_into_a_tight_curve_falls_back_to_the_nearest_stretch():
+    """A dashed line's 0.4 m near span reaching from a straight into a R 0.45 curve holds no
+    clean arc: the nearest 0.2 m still measures the curve's start (to the right). Without it
+    there is no measurement while the span straddles the curve's start (for 0.4 m of travel),
+    and the memory of the road learns the curve only once the robot is in it."""
+    from selfdrive.perception import road
+    from selfdrive.perception.line_track import DASHED_NEAR_SPAN_M
+
+    near_m = 0.31
+    xl, xr = np.linspace(near_m, near_m + 0.4, 40), np.linspace(near_m, near_m + 0.4, 14)
+    lines = ((xl, _entry_points(xl, 0.19, 0.42, 0.45), -0.19), (xr, _entry_points(xr, -0.19, 0.42, 0.45), 0.19))
+    assert road._near_fit_span(lines, near_m, DASHED_NEAR_SPAN_M) == (None, 0.0)
+    centre, at_m = road.near_fit(lines, near_m, DASHED_NEAR_SPAN_M)
+    assert centre is not None and centre.curvature_1pm < -0.5
+    # measured on the nearest 0.2 m: its middle, not the long span's
+    assert near_m < at_m < near_m + road.NEAR_SPAN_M
+    # a solid line's span is the short one already: nothing to fall back to
+    assert road.near_fit(lines, near_m, road.NEAR_SPAN_M) == road._near_fit_span(lines, near_m, road.NEAR_SPAN_M)

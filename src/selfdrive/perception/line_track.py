@@ -14,8 +14,10 @@ the line inside the image on both sides of each, is broken (a solid line is foun
 row it crosses, except where it leaves the image or a run is lost);
 it counts as dashed while the robot drives :data:`DASHED_FOR_M` from then. A dashed line
 is fitted on this frame's points together with the remembered ones that lie inside the
-view, so the nearest stretch has points even when a gap lies over it. A solid line is
-left as the frame saw it: memory would only blur a line that is all there.
+view, so the nearest stretch has points even when a gap lies over it. The remembered
+points are thinned to one per cell of a fine ground grid (:data:`THIN_PER_ROW`), so a dash
+seen in tens of frames does not outweigh the solid line beside it in the joint fit. A
+solid line is left as the frame saw it: memory would only blur a line that is all there.
 
 It is pure: frozen state and arrays in, a new state and a
 :class:`~selfdrive.types.RoadObservation` out (:func:`fill`, after :func:`move`).
@@ -56,6 +58,11 @@ DASHED_FOR_M = 0.5
 #: :data:`~selfdrive.perception.road.NEAR_SPAN_M`, 0.2 m): a dash and its gap are up to 0.3 m,
 #: so 0.2 m may hold a single dash, which fixes neither a heading nor a curvature.
 DASHED_NEAR_SPAN_M = 0.4
+#: Remembered points are thinned to one per cell of a ground grid this many times as fine as
+#: the scanned rows are apart (24 rows over 0.7 m of ground: 1 cm cells). Counted one by one,
+#: the few tens of points a dash gives each frame pile up to hundreds, against the ten or so
+#: the solid line beside it has in one frame.
+THIN_PER_ROW = 3
 #: The two lines of the lane, by colour.
 COLOURS = ("yellow", "white")
 
@@ -111,6 +118,22 @@ def _broken(px: np.ndarray, geo: ScanGeometry, width_px: int) -> bool:
     return sum(inside) >= MIN_GAPS
 
 
+def _thinned(p: np.ndarray, geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """The remembered points of a line, one per cell (their mean) of a ground grid
+    :data:`THIN_PER_ROW` times as fine as the scanned rows are apart: a dash seen in many
+    frames counts about as much as a line seen once in denser rows, so in a fit of both lines
+    the remembered one does not outweigh the one in view."""
+    step = (geo.far_m - geo.near_m) / (THIN_PER_ROW * (len(geo.rows_px) - 1)) if len(geo.rows_px) > 1 else 0.0
+    if step <= 0.0 or len(p) < 2:
+        return p[:, 0], p[:, 1]
+    ix = np.floor(p[:, 0] / step).astype(np.int64)
+    iy = np.floor(p[:, 1] / step).astype(np.int64)
+    _, inv = np.unique(ix * 1_000_003 + iy, return_inverse=True)
+    n = np.bincount(inv)
+    x, y = np.bincount(inv, p[:, 0]) / n, np.bincount(inv, p[:, 1]) / n
+    return x, y
+
+
 def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
          geo: ScanGeometry) -> tuple[LineMemory, LaneObservation]:
     """Remember this frame's line points and, for a dashed line, fit it together with the
@@ -145,8 +168,7 @@ def fill(mem: LineMemory, lane: LaneObservation, cfg: LaneConfig,
     found: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
     for colour in COLOURS:
         if colour in use:
-            p = points[colour]
-            x, y = p[:, 0], p[:, 1]
+            x, y = _thinned(points[colour], geo)
             u, v, ok = geo.model.ground_to_pixels(x, y)
             inside = ok & (x >= geo.near_m) & (x <= geo.far_m) & (u >= 0) & (u <= lane.width_px - 1)
             if np.count_nonzero(inside) >= 2:

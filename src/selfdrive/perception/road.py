@@ -603,7 +603,22 @@ def near_fit(
     applies is measured on its own fit: a point's place is the foot of its perpendicular on
     the centre (in a bend the two lines' points in one image row lie at different places
     along the lane). A short arc is a noisy measure of curvature; the memory averages many.
+
+    With both lines, a span longer than :data:`NEAR_SPAN_M` (a dashed line's, see
+    :mod:`~selfdrive.perception.line_track`) that holds no clean arc (it reaches from a
+    straight into a tight curve) gives way to the nearest :data:`NEAR_SPAN_M` alone: the
+    other line fixes the arc there. A dashed line alone is not fitted on the short span: it
+    may hold a single dash, whose arc says little.
     """
+    fit, at = _near_fit_span(lines, near_m, span_m)
+    if fit is None and span_m > NEAR_SPAN_M and len(lines) == 2:
+        return _near_fit_span(lines, near_m, NEAR_SPAN_M)
+    return fit, at
+
+
+def _near_fit_span(
+    lines: tuple[tuple[np.ndarray, np.ndarray, float], ...], near_m: float, span_m: float
+) -> tuple[PathFit | None, float]:
     far = near_m + span_m
     sel = [(x[m], y[m], off) for x, y, off in lines for m in (x <= far,)]
     sel = [t for t in sel if len(t[0]) >= MIN_POINTS]
