@@ -12,7 +12,7 @@ same machine load:
 
 Prints each median in ms and the ratios; then, on the rendered frames, road perception cut
 after each of its stages (the colour scan; its runs put on the ground; tracks and fits;
-the whole of ``observe_road``) beside the original chain, with the 8x target in this run.
+the whole of ``observe_road``), and the original chain with the 8x target in this run.
 A synthetic frame is measured, and, if the simulator's renderer is available, rendered
 frames of the built-in mission (straights, curves, the crosswalk, the junction).
 """
@@ -162,24 +162,27 @@ def stage_fns(cfg: LaneConfig, cam: CameraConfig) -> dict:
         "+ runs on the ground": scan_ground,
         "+ tracks and fits, one scan": lambda im: road._observe_rows(im, cfg, geo(im)),
         "observe_road (+ denser rescan)": lambda im: observe_road(im, cfg, cam),
-        "original full-frame chain": lambda im: observe_lane_full_frame(im, cfg),
     }
 
 
 def report_stages(images: list[np.ndarray], cfg: LaneConfig, cam: CameraConfig, reps: int) -> None:
     """Median ms of road perception cut after each stage, the stages taking turns call by call
-    on the same frames, beside the original chain and its eighth (issue 13's 8x target)."""
+    on the same frames; then the original chain in a pass of its own (its full-frame arrays
+    would evict the stages' data from the caches between their calls), and its eighth (issue
+    13's 8x target)."""
     from selfdrive.bench import interleaved
 
     fns = stage_fns(cfg, cam)
-    times = interleaved(list(fns.values()), images * max(1, reps // 4), warm_up=20 * len(images))
+    items = images * max(1, reps // 4)
+    times = interleaved(list(fns.values()), items, warm_up=20 * len(images))
     med = {k: statistics.median(v) for k, v in zip(fns, times)}
+    original = statistics.median(
+        interleaved([lambda im: observe_lane_full_frame(im, cfg)], items, warm_up=20 * len(images))[0])
     full = med["observe_road (+ denser rescan)"]
-    original = med["original full-frame chain"]
     print(f"road perception by stage ({len(images)} frame(s); cumulative, call by call):")
     for name, ms in med.items():
-        share = f"{100 * ms / full:5.1f} % of observe_road" if name != "original full-frame chain" else ""
-        print(f"  {name:32s} median {ms:.3f} ms  {share}")
+        print(f"  {name:32s} median {ms:.3f} ms  {100 * ms / full:5.1f} % of observe_road")
+    print(f"  original full-frame chain (own pass) median {original:.3f} ms")
     print(f"  target: <= 0.15 ms and >= 8x the original chain, i.e. <= {original / 8:.3f} ms in this run")
 
 
