@@ -358,8 +358,9 @@ def test_a_near_fit_tighter_than_the_lane_allows_is_no_measurement(line_radius_m
 
 def _entry_points(x_m: np.ndarray, offset_m: float, start_m: float, radius_m: float) -> np.ndarray:
     """y of a line ``offset_m`` left of a centre that runs straight along +x up to ``start_m``
-    and from there bends right on a circle of ``radius_m`` (the line's radius: R - offset)."""
-    r = radius_m - offset_m
+    and from there bends right on a circle of ``radius_m`` (the line's radius: R + offset,
+    about the same centre)."""
+    r = radius_m + offset_m
     d = np.clip(x_m - start_m, 0.0, None)
     return np.where(x_m <= start_m, offset_m, offset_m - r + np.sqrt(np.clip(r * r - d * d, 0.0, None)))
 
@@ -373,7 +374,8 @@ def test_a_long_near_span_into_a_tight_curve_falls_back_to_the_nearest_stretch()
     from selfdrive.perception.line_track import DASHED_NEAR_SPAN_M
 
     near_m = 0.31
-    xl, xr = np.linspace(near_m, near_m + 0.4, 40), np.linspace(near_m, near_m + 0.4, 14)
+    # to 0.36 m ahead: the inner line (R 0.26 m) has turned nearly a quarter circle there
+    xl, xr = np.linspace(near_m, near_m + 0.36, 40), np.linspace(near_m, near_m + 0.36, 14)
     lines = ((xl, _entry_points(xl, 0.19, 0.42, 0.45), -0.19), (xr, _entry_points(xr, -0.19, 0.42, 0.45), 0.19))
     assert road._near_fit_span(lines, near_m, DASHED_NEAR_SPAN_M) == (None, 0.0)
     centre, at_m = road.near_fit(lines, near_m, DASHED_NEAR_SPAN_M)
