@@ -128,6 +128,8 @@ def _thinned(p: np.ndarray, geo: ScanGeometry) -> tuple[np.ndarray, np.ndarray]:
         return p[:, 0], p[:, 1]
     ix = np.floor(p[:, 0] / step).astype(np.int64)
     iy = np.floor(p[:, 1] / step).astype(np.int64)
+    # one integer key per cell (rows of ix, iy as one number: |iy| stays far below the
+    # multiplier, a cell being a centimetre or so), grouped by np.unique
     _, inv = np.unique(ix * 1_000_003 + iy, return_inverse=True)
     n = np.bincount(inv)
     x, y = np.bincount(inv, p[:, 0]) / n, np.bincount(inv, p[:, 1]) / n

@@ -604,11 +604,13 @@ def near_fit(
     the centre (in a bend the two lines' points in one image row lie at different places
     along the lane). A short arc is a noisy measure of curvature; the memory averages many.
 
-    With both lines, a span longer than :data:`NEAR_SPAN_M` (a dashed line's, see
+    With both lines given, a span longer than :data:`NEAR_SPAN_M` (a dashed line's, see
     :mod:`~selfdrive.perception.line_track`) that holds no clean arc (it reaches from a
     straight into a tight curve) gives way to the nearest :data:`NEAR_SPAN_M` alone: the
-    other line fixes the arc there. A dashed line alone is not fitted on the short span: it
-    may hold a single dash, whose arc says little.
+    other line fixes the arc there. A dashed line given alone is not fitted on the short
+    span: it may hold a single dash, whose arc says little. (Where the other line has fewer
+    than :data:`MIN_POINTS` points on the short span, the short span is fitted on the dashed
+    line alone all the same.)
     """
     fit, at = _near_fit_span(lines, near_m, span_m)
     if fit is None and span_m > NEAR_SPAN_M and len(lines) == 2:
